@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -123,8 +124,9 @@ int run_bench(Args& args) {
   const fs::path self = fs::read_symlink("/proc/self/exe");
 
   json runs = json::array();
-  std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %9s\n", "preset", "pair", "iters", "view",
-              "geom_s", "tex_s", "export_s", "total_s", "s/iter", "peak_MiB");
+  std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %8s %9s %7s %7s\n", "preset", "pair", "iters",
+              "view", "geom_s", "tex_s", "export_s", "score_s", "total_s", "s/iter", "peak_MiB",
+              "id_cos", "style_d");
   for (const std::string& preset : presets) {
     for (const Pair& pair : pairs) {
       const fs::path dir = out / preset / pair.name;
@@ -159,13 +161,21 @@ int run_bench(Args& args) {
       run["texture"] = result.at("texture");
       run["seconds_per_iteration"] =
           iterations > 0 ? number_at(result, tex / "seconds" / "optimize") / iterations : 0.0;
-      std::printf("%-8s %-46s %5.0f %5.0f %8.1f %8.1f %8.1f %8.1f %8.3f %9.0f\n", preset.c_str(),
-                  pair.name.c_str(), iterations, number_at(result, tex / "view_size"),
+      run["scores"] = result.at("scores");
+      // A job whose scoring failed has no scores; the table shows NaN then.
+      const auto score = [&](const char* name) {
+        const json& r = result.at("scores").value("result", json::object());
+        return r.contains(name) ? r.at(name).get<double>() : std::nan("");
+      };
+      std::printf("%-8s %-46s %5.0f %5.0f %8.1f %8.1f %8.1f %8.1f %8.1f %8.3f %9.0f %7.3f %7.3f\n",
+                  preset.c_str(), pair.name.c_str(), iterations,
+                  number_at(result, tex / "view_size"),
                   number_at(result, json::json_pointer("/stage_seconds/geometry")),
                   number_at(result, json::json_pointer("/stage_seconds/texture")),
                   number_at(result, json::json_pointer("/stage_seconds/export")),
+                  number_at(result, json::json_pointer("/stage_seconds/scoring")),
                   child.wall_seconds, run["seconds_per_iteration"].get<double>(),
-                  child.peak_rss_mib);
+                  child.peak_rss_mib, score("identity_cosine"), score("style_distance"));
       std::fflush(stdout);
       runs.push_back(run);
     }

@@ -12,6 +12,7 @@
 #include "pipeline/face/face_detector.h"
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/result_views.h"
+#include "pipeline/scoring/descriptors.h"
 #include "pipeline/texture/texture_stage.h"
 #include "pipeline/translation/landmark_translator.h"
 #include "proto/error.h"
@@ -35,6 +36,30 @@ json face_json(const geometry::FaceFound& face, const cv::Mat& image) {
           {"landmarks", face.landmarks},
           {"detector", face.detector},
           {"faces_found", face.faces_found}};
+}
+
+// The scores `portrait3d eval` measures results by, for the result and, as the scale they are
+// read on, for the mesh with the photo's own texture. Scoring never fails a finished job: an
+// error is recorded instead.
+json result_scores(const cv::Mat& content, const cv::Mat& style,
+                   const geometry::GeometryResult& geo, const cv::Mat& stylized) {
+  json scores = {{"method", scoring::kDescriptorNote}};
+  try {
+    const std::vector<float> identity = scoring::content_identity(content, geo.content_mesh);
+    const std::vector<float> style_reference = scoring::artwork_style(style, geo.style.landmarks);
+    for (const auto& [key, texture] :
+         {std::pair{"result", &stylized}, {"photo_texture", &geo.texture}}) {
+      const ResultView frontal =
+          render_result_view(geo.mesh, *texture, "frontal", 0, 0, scoring::kScoreSize);
+      const scoring::Scores s = scoring::score(
+          scoring::describe_render(frontal.image, frontal.coverage), identity, style_reference);
+      scores[key] = {{"identity_cosine", s.identity_cosine}, {"style_distance", s.style_distance}};
+    }
+  } catch (const Error& e) {
+    spdlog::warn("scoring failed: {}", e.what());
+    scores["error"] = {{"code", error_code_name(e.code())}, {"message", e.what()}};
+  }
+  return scores;
 }
 
 }  // namespace
@@ -104,6 +129,9 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
     writer.png("views.png", contact_sheet(content, style, rendered));
   }
   outcome.stage_seconds["export"] = seconds_since(start);
+  start = std::chrono::steady_clock::now();
+  const json scores = result_scores(content, style, geo, tex.texture);
+  outcome.stage_seconds["scoring"] = seconds_since(start);
 
   json result = {
       {"params", job_params_to_json(params)},
@@ -112,6 +140,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       {"geometry", geometry::geometry_summary(geo)},
       {"views", views},
       {"stage_seconds", outcome.stage_seconds},
+      {"scores", scores},
   };
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;

@@ -34,18 +34,23 @@ cv::Mat labelled_tile(const cv::Mat& image, int tile, const std::string& label) 
 
 }  // namespace
 
-std::vector<ResultView> render_result_views(const render::Mesh& mesh, const cv::Mat& texture,
-                                            int size) {
+ResultView render_result_view(const render::Mesh& mesh, const cv::Mat& texture,
+                              const std::string& name, double yaw_deg, double pitch_deg, int size) {
   render::RenderOptions options;
   options.texture_width = texture.cols;
   options.texture_height = texture.rows;
   options.cull_back_faces = true;
+  const render::Camera camera = render::orbit_camera(mesh, yaw_deg, pitch_deg, size, size);
+  const render::RenderBuffers buffers = render::render(mesh, camera, options);
+  return {name, yaw_deg, pitch_deg, render::shade(buffers, texture, cv::Scalar::all(255)),
+          buffers.coverage};
+}
+
+std::vector<ResultView> render_result_views(const render::Mesh& mesh, const cv::Mat& texture,
+                                            int size) {
   std::vector<ResultView> views;
   for (const Angle& angle : kAngles) {
-    const render::Camera camera = render::orbit_camera(mesh, angle.yaw, angle.pitch, size, size);
-    const render::RenderBuffers buffers = render::render(mesh, camera, options);
-    views.push_back({angle.name, angle.yaw, angle.pitch,
-                     render::shade(buffers, texture, cv::Scalar::all(255)), buffers.coverage});
+    views.push_back(render_result_view(mesh, texture, angle.name, angle.yaw, angle.pitch, size));
   }
   return views;
 }

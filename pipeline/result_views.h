@@ -19,8 +19,12 @@ struct ResultView {
   cv::Mat coverage;  // CV_32F in [0, 1]: the mesh's share of each pixel (the face region)
 };
 
-// Frontal, yaw -30/-15/+15/+30 and pitch -20/+20, each `size` pixels square, on white, with
-// the texture looked up (no lighting, as the method renders).
+// One view of the mesh from yaw and pitch (render::orbit_camera), `size` pixels square, on
+// white, with the texture looked up (no lighting, as the method renders).
+ResultView render_result_view(const render::Mesh& mesh, const cv::Mat& texture,
+                              const std::string& name, double yaw_deg, double pitch_deg, int size);
+
+// Frontal, yaw -30/-15/+15/+30 and pitch -20/+20: render_result_view of each.
 std::vector<ResultView> render_result_views(const render::Mesh& mesh, const cv::Mat& texture,
                                             int size);
 

@@ -12,11 +12,10 @@
 #include "pipeline/core/assets.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/timing.h"
-#include "pipeline/evaluation/descriptors.h"
 #include "pipeline/evaluation/retrieval.h"
-#include "pipeline/face/face_detector.h"
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/result_views.h"
+#include "pipeline/scoring/descriptors.h"
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
 
@@ -30,8 +29,6 @@ using pipeline::ArtifactWriter;
 using pipeline::ResultView;
 using Clock = std::chrono::steady_clock;
 
-// Renders and reference crops for scoring and pictures: above faceres' 224 input.
-constexpr int kScoreSize = 256;
 // Choices in a top-1 test: the own reference and the 4 most like it.
 constexpr int kChoices = 5;
 
@@ -43,14 +40,10 @@ enum MethodIndex { kGeometryOnly, kFlat, kOurs, kMethodCount };
 constexpr std::array<Method, kMethodCount> kMethods = {
     {{"geometry_only", "geometry only"}, {"strotss_2d", "2D STROTSS"}, {"ours", "ours"}}};
 
-const char* const kDescriptorNote =
-    "identity: cosine of @vladmandic/human faceres descriptors (1024-d, global_pooling/Mean) of "
-    "the content photo's face and the frontal render, both framed as the render frames the "
-    "mesh (0.9 of 256 px, white outside the mesh); style: Euclidean distance of CIELAB mean and "
-    "covariance square root plus unit-norm Gram matrices of BlazeFace's first 3 ReLU layers "
-    "over the artwork's landmark hull and the render's coverage; top-1: the own reference "
-    "among it and the 4 references most similar to it; seconds: geometry only = the geometry "
-    "stage, 2D STROTSS and ours = the geometry stage + their texture stage";
+const char* const kEvaluationNote =
+    "top-1: the own reference among it and the 4 references most similar to it; seconds: "
+    "geometry only = the geometry stage, 2D STROTSS and ours = the geometry stage + their "
+    "texture stage";
 
 std::string stem(const fs::path& file) {
   return file.stem().string();
@@ -64,25 +57,14 @@ int find_image(const std::vector<fs::path>& files, const std::string& name, cons
               std::string("--pair: no ") + what + " image '" + name + "'");
 }
 
-// What one method's frontal render gave.
-struct Scored {
-  std::vector<float> identity, style;
-};
-
 struct PairRun {
   int content = 0, style = 0;
   std::string name;  // <content>__<style>
   json record;
   bool ok = false;
   cv::Mat strip;  // its picture, for eval.png
-  std::array<Scored, kMethodCount> methods;
+  std::array<scoring::RenderDescriptors, kMethodCount> methods;
 };
-
-// The render's face region: pixels the mesh covers at least half.
-cv::Mat face_region(const ResultView& view) {
-  cv::Mat mask = view.coverage > 0.5f;
-  return mask / 255;
-}
 
 ResultView named(ResultView view, const std::string& name) {
   view.name = name;
@@ -136,23 +118,15 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
 
   stage("scoring");
   start = Clock::now();
-  if (!content_identity) {
-    content_identity =
-        face::identity_descriptor(frontal_photo_face(content, geo.content_mesh, kScoreSize));
-  }
-  if (!style_reference) {
-    const texture::StyleRegion region =
-        texture::style_face_region(style, geo.style.landmarks, kScoreSize);
-    style_reference = style_descriptor(region.image, region.mask);
-  }
+  if (!content_identity) content_identity = scoring::content_identity(content, geo.content_mesh);
+  if (!style_reference) style_reference = scoring::artwork_style(style, geo.style.landmarks);
   std::array<std::vector<ResultView>, kMethodCount> views;
-  views[kGeometryOnly] = pipeline::render_result_views(geo.mesh, geo.texture, kScoreSize);
-  views[kFlat] = pipeline::render_result_views(geo.mesh, flat.texture, kScoreSize);
-  views[kOurs] = pipeline::render_result_views(geo.mesh, ours.texture, kScoreSize);
+  views[kGeometryOnly] = pipeline::render_result_views(geo.mesh, geo.texture, scoring::kScoreSize);
+  views[kFlat] = pipeline::render_result_views(geo.mesh, flat.texture, scoring::kScoreSize);
+  views[kOurs] = pipeline::render_result_views(geo.mesh, ours.texture, scoring::kScoreSize);
   for (int m = 0; m < kMethodCount; ++m) {
     const ResultView& frontal = views[m].at(0);
-    run.methods[m].identity = face::identity_descriptor(frontal.image);
-    run.methods[m].style = style_descriptor(frontal.image, face_region(frontal));
+    run.methods[m] = scoring::describe_render(frontal.image, frontal.coverage);
   }
   seconds["scoring"] = seconds_since(start);
 
@@ -291,8 +265,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
     runs.push_back(std::move(run));
   }
 
-  const Pool content_pool = make_pool(identities, cosine_similarity);
-  const Pool style_pool = make_pool(style_descriptors, style_similarity);
+  const Pool content_pool = make_pool(identities, scoring::cosine_similarity);
+  const Pool style_pool = make_pool(style_descriptors, scoring::style_similarity);
   struct Totals {
     int n = 0, identity_hits = 0, style_hits = 0;
     double identity_cos = 0, style_distance = 0, seconds = 0;
@@ -310,9 +284,9 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
       for (int m = 0; m < kMethodCount; ++m) {
         bool identity_hit = false, style_hit = false;
         const json identity = score(run.methods[m].identity, run.content, identities, content_pool,
-                                    contents, cosine_similarity, identity_hit);
+                                    contents, scoring::cosine_similarity, identity_hit);
         const json style = score(run.methods[m].style, run.style, style_descriptors, style_pool,
-                                 styles, style_similarity, style_hit);
+                                 styles, scoring::style_similarity, style_hit);
         run.record["methods"][kMethods[m].key] = {{"identity", identity}, {"style", style}};
         Totals& t = totals[m];
         ++t.n;
@@ -349,11 +323,11 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
         {"pairs_requested", options.named_pairs.empty() ? json(options.pairs) : json("named")},
         {"params", job_params_to_json(options.params)},
         {"texture", texture::texture_options_json(tex_options)},
-        {"score_size", kScoreSize},
+        {"score_size", scoring::kScoreSize},
         {"choices", kChoices}}},
       {"seed", options.params.seed},
       {"feature_net", texture::resolve_feature_net(options.feature_net)},
-      {"descriptors", kDescriptorNote},
+      {"descriptors", std::string(scoring::kDescriptorNote) + "; " + kEvaluationNote},
       {"assets", core::asset_sources()},
       {"contents", content_pool.members.size()},
       {"styles", style_pool.members.size()},

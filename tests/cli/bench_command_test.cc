@@ -48,10 +48,22 @@ TEST(BenchCommand, RunsJobsAndReportsTheirStagesAndMemory) {
   for (const char* part : {"render", "features", "loss", "backward", "step"}) {
     EXPECT_GT(parts.at(part).get<double>(), 0.0) << part;
   }
+  const fs::path job = out / "fast" / "grace_hopper__astronaut" / "job";
   for (const char* artifact : {"model.glb", "texture.png", "views.png", "result.json"}) {
-    EXPECT_GT(fs::file_size(out / "fast" / "grace_hopper__astronaut" / "job" / artifact), 0u)
-        << artifact;
+    EXPECT_GT(fs::file_size(job / artifact), 0u) << artifact;
   }
+  // The job scores itself as `portrait3d eval` does: the photo-textured mesh is still Grace
+  // Hopper to faceres, and no render has the artwork's exact style.
+  const json scores = json::parse(std::ifstream(job / "result.json")).at("scores");
+  EXPECT_FALSE(scores.contains("error")) << scores.dump();
+  EXPECT_EQ(r.at("scores"), scores);
+  for (const char* key : {"result", "photo_texture"}) {
+    const double identity = scores.at(key).at("identity_cosine");
+    EXPECT_GT(identity, 0.5) << key;
+    EXPECT_LE(identity, 1.0) << key;
+    EXPECT_GT(scores.at(key).at("style_distance").get<double>(), 0.0) << key;
+  }
+  EXPECT_GT(r.at("stage_seconds").at("scoring").get<double>(), 0.0);
   fs::remove_all(out);
 }
 

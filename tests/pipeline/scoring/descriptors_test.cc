@@ -1,4 +1,4 @@
-#include "pipeline/evaluation/descriptors.h"
+#include "pipeline/scoring/descriptors.h"
 
 #include <cmath>
 #include <cstdlib>
@@ -13,7 +13,7 @@
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
 
-namespace p3d::evaluation {
+namespace p3d::scoring {
 namespace {
 
 namespace fs = std::filesystem;
@@ -96,6 +96,23 @@ TEST(StyleDescriptor, RejectsBadInput) {
   EXPECT_THROW(style_descriptor(cv::Mat(64, 64, CV_8UC1), cv::Mat::ones(64, 64, CV_8U)), Error);
 }
 
+TEST(Score, ARenderAgainstItsOwnDescriptorsIsPerfectAndARecolouringIsNot) {
+  const cv::Mat image = patterned([](int x, int y) { return std::sin(x / 3.0 + y / 7.0); });
+  cv::Mat coverage;
+  ellipse_mask(image.size()).convertTo(coverage, CV_32F);
+  const RenderDescriptors own = describe_render(image, coverage);
+  const Scores same = score(own, own.identity, own.style);
+  EXPECT_NEAR(same.identity_cosine, 1.0, 1e-6);
+  EXPECT_DOUBLE_EQ(same.style_distance, 0.0);
+  const RenderDescriptors other = describe_render(recoloured(image), coverage);
+  const Scores recoloured_scores = score(other, own.identity, own.style);
+  EXPECT_GT(recoloured_scores.style_distance, 0.0);
+  EXPECT_DOUBLE_EQ(recoloured_scores.style_distance, -style_similarity(other.style, own.style));
+  EXPECT_LT(recoloured_scores.identity_cosine, 1.0 - 1e-6);
+  // Pixels covered less than half are not the face: none left is an error, not a score.
+  EXPECT_THROW(describe_render(image, cv::Mat(image.size(), CV_32F, cv::Scalar(0.4))), Error);
+}
+
 TEST(CosineSimilarity, AngleOnlyAndZeroForZero) {
   EXPECT_NEAR(cosine_similarity({1, 0}, {3, 3}), std::sqrt(0.5), 1e-12);
   EXPECT_NEAR(cosine_similarity({1, 2, 3}, {2, 4, 6}), 1.0, 1e-12);
@@ -145,4 +162,4 @@ TEST(FrontalPhotoFace, FramesThePhotoAsTheFrontalCameraFramesTheMesh) {
 }
 
 }  // namespace
-}  // namespace p3d::evaluation
+}  // namespace p3d::scoring

@@ -1,5 +1,6 @@
 #pragma once
-// What the evaluation measures a result by, behind a torch-free interface.
+// What a result is scored by (a job's result.json, `portrait3d eval`), behind a torch-free
+// interface.
 //  - Identity: the faceres descriptor (face::identity_descriptor) of the frontal render against
 //    that of the content photo's face framed the same way (frontal_photo_face), by cosine.
 //  - Style: style_descriptor of the render's face region against that of the artwork's face
@@ -12,8 +13,15 @@
 #include <opencv2/core.hpp>
 
 #include "pipeline/render/mesh.h"
+#include "proto/job.h"
 
-namespace p3d::evaluation {
+namespace p3d::scoring {
+
+// Renders and reference crops are scored at this size: above faceres' 224 input.
+constexpr int kScoreSize = 256;
+
+// The descriptors and framing above in one sentence, for the records that carry scores.
+extern const char* const kDescriptorNote;
 
 // Cosine of the angle between a and b; 0 when either is zero. Throws p3d::Error(kInternal)
 // when the sizes differ.
@@ -39,4 +47,26 @@ double style_similarity(const std::vector<float>& a, const std::vector<float>& b
 // white. So a content photo and the renders of its results are cropped alike.
 cv::Mat frontal_photo_face(const cv::Mat& photo, const render::Mesh& mesh, int size);
 
-}  // namespace p3d::evaluation
+// The references a result is scored against: the content photo's identity (its face framed as
+// the frontal render frames `content_mesh`, kScoreSize) and the style of the artwork's face
+// region (inside its landmarks' hull).
+std::vector<float> content_identity(const cv::Mat& content, const render::Mesh& content_mesh);
+std::vector<float> artwork_style(const cv::Mat& style, const Landmarks68& style_landmarks);
+
+// A frontal render's descriptors: `image` 8-bit BGR on white, `coverage` CV_32F in [0, 1] (the
+// render's face region is where it is at least 1/2).
+struct RenderDescriptors {
+  std::vector<float> identity, style;
+};
+RenderDescriptors describe_render(const cv::Mat& image, const cv::Mat& coverage);
+
+// A render against its references: identity cosine (1 = the same face descriptor) and style
+// distance (0 = the same style descriptor).
+struct Scores {
+  double identity_cosine = 0;
+  double style_distance = 0;
+};
+Scores score(const RenderDescriptors& render, const std::vector<float>& identity,
+             const std::vector<float>& style);
+
+}  // namespace p3d::scoring

@@ -1,4 +1,4 @@
-#include "pipeline/evaluation/descriptors.h"
+#include "pipeline/scoring/descriptors.h"
 
 #include <cmath>
 #include <memory>
@@ -7,12 +7,14 @@
 #include <Eigen/Eigenvalues>
 #include <opencv2/imgproc.hpp>
 
+#include "pipeline/face/face_detector.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
 #include "pipeline/texture/feature_net.h"
+#include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
 
-namespace p3d::evaluation {
+namespace p3d::scoring {
 namespace {
 
 // Early layers see strokes and fine texture; the later ones mostly face parts, which would
@@ -90,6 +92,13 @@ void append_grams(const cv::Mat& bgr, const cv::Mat& mask, std::vector<float>& o
 
 }  // namespace
 
+const char* const kDescriptorNote =
+    "identity: cosine of @vladmandic/human faceres descriptors (1024-d, global_pooling/Mean) of "
+    "the content photo's face and the frontal render, both framed as the render frames the "
+    "mesh (0.9 of 256 px, white outside the mesh); style: Euclidean distance of CIELAB mean and "
+    "covariance square root plus unit-norm Gram matrices of BlazeFace's first 3 ReLU layers "
+    "over the artwork's landmark hull and the render's coverage";
+
 double cosine_similarity(const std::vector<float>& a, const std::vector<float>& b) {
   if (a.size() != b.size()) {
     throw Error(ErrorCode::kInternal, "cosine_similarity: sizes " + std::to_string(a.size()) +
@@ -164,4 +173,24 @@ cv::Mat frontal_photo_face(const cv::Mat& photo, const render::Mesh& mesh, int s
   return face;
 }
 
-}  // namespace p3d::evaluation
+std::vector<float> content_identity(const cv::Mat& content, const render::Mesh& content_mesh) {
+  return face::identity_descriptor(frontal_photo_face(content, content_mesh, kScoreSize));
+}
+
+std::vector<float> artwork_style(const cv::Mat& style, const Landmarks68& style_landmarks) {
+  const texture::StyleRegion region =
+      texture::style_face_region(style, style_landmarks, kScoreSize);
+  return style_descriptor(region.image, region.mask);
+}
+
+RenderDescriptors describe_render(const cv::Mat& image, const cv::Mat& coverage) {
+  cv::Mat region = coverage > 0.5f;
+  return {face::identity_descriptor(image), style_descriptor(image, region / 255)};
+}
+
+Scores score(const RenderDescriptors& render, const std::vector<float>& identity,
+             const std::vector<float>& style) {
+  return {cosine_similarity(render.identity, identity), -style_similarity(render.style, style)};
+}
+
+}  // namespace p3d::scoring
