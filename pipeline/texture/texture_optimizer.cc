@@ -96,7 +96,7 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
 
   std::vector<torch::Tensor> levels = build_pyramid(content_texture.detach(), s.pyramid_levels);
   for (torch::Tensor& l : levels) l.requires_grad_(true);
-  torch::optim::RMSprop optimizer(levels, torch::optim::RMSpropOptions(s.learning_rate));
+  torch::optim::Adam optimizer(levels, torch::optim::AdamOptions(s.learning_rate));
 
   // The content views never change: their feature maps are kept while they fit the budget
   // (a third of an iteration's work), else recomputed.

@@ -1,6 +1,6 @@
 #pragma once
 // Multi-view texture optimisation (the paper's stage 2): the texture, parameterised as a
-// Laplacian pyramid, is optimised with RMSprop so that its renders through a bank of fixed
+// Laplacian pyramid, is optimised with Adam so that its renders through a bank of fixed
 // views match the style image under the STROTSS loss while keeping the self-similarity of the
 // same views rendered with the content texture.
 
@@ -19,12 +19,15 @@ namespace p3d::texture {
 
 struct OptimizerSettings {
   int iterations = 200;
-  double learning_rate = 0.002;  // RMSprop, on texture values in [0, 1]
-  int pyramid_levels = 6;        // Laplacian levels; the coarsest is texture_size / 2^(levels-1)
-  int samples = 1024;            // output locations per iteration
-  int style_samples = 5000;      // style hypercolumns, drawn once
-  int resample_every = 10;       // iterations between redraws of the output locations
-  double content_weight = 1.0;   // cw of the STROTSS total
+  // Adam, on texture values in [0, 1]. Not the paper's RMSprop: its square average starts at
+  // zero, so its first steps are 10x the rate on every texel a gradient reaches, speckle that
+  // later iterations do not undo (README, "Presets, speed and quality").
+  double learning_rate = 0.01;
+  int pyramid_levels = 6;       // Laplacian levels; the coarsest is texture_size / 2^(levels-1)
+  int samples = 1024;           // output locations per iteration
+  int style_samples = 5000;     // style hypercolumns, drawn once
+  int resample_every = 10;      // iterations between redraws of the output locations
+  double content_weight = 1.0;  // cw of the STROTSS total
   double style_weight = 1.0;
   uint64_t seed = 0;
 };

@@ -141,6 +141,7 @@ nlohmann::json texture_options_json(const TextureStageOptions& o) {
           {"resample_every", o.resample_every},
           {"style_weight", o.style_weight},
           {"content_weight", o.content_weight},
+          {"optimizer", "adam"},
           {"learning_rate", o.learning_rate},
           {"flat", o.flat}};
 }

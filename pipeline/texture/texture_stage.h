@@ -26,7 +26,7 @@ struct TextureStageOptions {
   bool flat = false;
   double style_weight = 1.0;
   double content_weight = 1.0;  // user scale; the STROTSS content weight is 4x this
-  double learning_rate = 0.01;  // RMSprop
+  double learning_rate = 0.01;  // Adam (texture_optimizer.h)
   int samples = 1024;           // output locations per iteration
   int style_samples = 5000;
   int resample_every = 10;
@@ -64,7 +64,7 @@ std::vector<ViewAngle> draw_view_angles(int count, uint64_t seed);
 
 // Where an optimisation's time went, summed over its iterations (seconds): the texture
 // lookup of the view, the feature network's forward pass, the hypercolumns and the loss, the
-// backward pass through all of them, and the RMSprop step.
+// backward pass through all of them, and the Adam step.
 struct OptimizeTimings {
   double render = 0, features = 0, loss = 0, backward = 0, step = 0;
 };

@@ -110,6 +110,17 @@ TEST(Optimizer, MovesThePaletteTowardsTheStyle) {
   EXPECT_LT(after[2].item<double>() - before[2].item<double>(), -0.1);
 }
 
+TEST(Optimizer, FirstStepMovesNoTexelByMoreThanTheRatePerLevel) {
+  // Each level's values move by at most the learning rate in a step (Adam's first step is the
+  // rate times the gradient's sign), so the texture moves by at most levels x rate; RMSprop
+  // started from a zero square average moves 10x that and shreds the texture into noise.
+  Problem p = tiny_problem();
+  p.settings.iterations = 1;
+  const double moved = (run(p) - p.content.clamp(0, 1)).abs().max().item<double>();
+  EXPECT_GT(moved, 0.5 * p.settings.learning_rate);
+  EXPECT_LE(moved, p.settings.pyramid_levels * p.settings.learning_rate + 1e-5);
+}
+
 TEST(Optimizer, FixedSeedGivesIdenticalOutput) {
   Problem p = tiny_problem();
   p.settings.iterations = 12;
