@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -94,7 +95,7 @@ void caricature_error(const face::FaceAnalyzer& analyzer, const fs::path& dir) {
   std::printf("\nlandmark error on hand-marked caricatures (%s): %zu images\n",
               dir.string().c_str(), files.size());
   std::printf("  NME = mean point error / outer-eye-corner distance (36-45) of the marks\n");
-  std::map<std::string, double> sum;
+  std::map<std::string, double> sum, jaw, inner;
   std::map<std::string, int> found;
   std::map<std::string, std::vector<double>> all;
   for (const fs::path& file : files) {
@@ -109,6 +110,17 @@ void caricature_error(const face::FaceAnalyzer& analyzer, const fs::path& dir) {
         continue;
       }
       const double nme = face::normalised_mean_error(o.landmarks, truth);
+      // The jaw (0-16) lies on a silhouette the detectors see least well: split it out.
+      const double ocular = std::hypot(truth[45][0] - truth[36][0], truth[45][1] - truth[36][1]);
+      for (int i = 0; i < 68; ++i) {
+        const double e =
+            std::hypot(o.landmarks[i][0] - truth[i][0], o.landmarks[i][1] - truth[i][1]) / ocular;
+        if (i <= 16) {
+          jaw[m.name] += e / 17;
+        } else {
+          inner[m.name] += e / 51;
+        }
+      }
       sum[m.name] += nme;
       ++found[m.name];
       all[m.name].push_back(nme);
@@ -120,9 +132,12 @@ void caricature_error(const face::FaceAnalyzer& analyzer, const fs::path& dir) {
     std::vector<double>& v = all[m.name];
     std::sort(v.begin(), v.end());
     const double median = v.empty() ? 0.0 : v[v.size() / 2];
-    std::printf("  %-10s faces %2d/%zu  mean NME %5.2f%%  median %5.2f%%\n", m.name, found[m.name],
-                files.size(), found[m.name] ? 100 * sum[m.name] / found[m.name] : 0.0,
-                100 * median);
+    const double n = std::max(1, found[m.name]);
+    std::printf(
+        "  %-10s faces %2d/%zu  mean NME %5.2f%%  median %5.2f%%  (jaw 0-16 %5.2f%%, inner 17-67 "
+        "%5.2f%%)\n",
+        m.name, found[m.name], files.size(), 100 * sum[m.name] / n, 100 * median,
+        100 * jaw[m.name] / n, 100 * inner[m.name] / n);
   }
 }
 
@@ -142,8 +157,8 @@ int run_eval_detection(Args& args) {
   const auto analyzer = face::FaceAnalyzer::shared();
   std::printf(
       "models loaded in %.0f ms; methods: dlib = HOG + dlib68 only; blazeface = "
-      "BlazeFace + face mesh + VTX68; auto = dlib where BlazeFace confirms the box (or sees no "
-      "face), else blazeface\n",
+      "BlazeFace + face mesh + VTX68; auto = blazeface refined by dlib68 on the image warped to "
+      "dlib's mean shape (HOG + dlib68 where BlazeFace finds no face)\n",
       analyzer->load_ms());
   detection_rates(*analyzer, data / "images" / "content", "photos");
   detection_rates(*analyzer, data / "images" / "style", "artworks");

@@ -32,6 +32,9 @@ constexpr int kHogMaxSide = 1024;
 constexpr int kHogUpsampleBelow = 800;
 // BlazeFace: faces counted above this probability.
 constexpr double kBlazefaceMinScore = 0.5;
+// BlazeFace misses faces that fill most of the frame (close-up drawings): when it finds none,
+// it looks again with the image centred on a canvas this many times its long side.
+constexpr double kBlazefaceZoomOut = 2.0;
 // Face-mesh crop side / extent of the mesh points in the levelled frame (MediaPipe's ROI).
 constexpr double kMeshCropScale = 1.5;
 // First crop around a BlazeFace box: the box enlarged as @vladmandic/human does.
@@ -43,8 +46,15 @@ constexpr double kLandmarkCropScale = 1.8;
 constexpr int kMeshRightEyeOuter = 33;
 constexpr int kMeshLeftEyeOuter = 263;
 
-// Overlap at which a BlazeFace box confirms a HOG box (their boxes frame the face differently).
-constexpr double kConfirmIou = 0.3;
+// Refinement of mesh landmarks by dlib's predictor (see refine_landmarks): the warped image
+// holds the predictor's unit box with this margin (in box sides) around it; two affine passes,
+// then one thin-plate-spline pass with this smoothing (unit-box units). Chosen on the odd-numbered
+// research caricatures, checked on the even ones (eval-detection).
+constexpr double kRefineMargin = 0.5;
+constexpr int kRefineAffinePasses = 2;
+constexpr double kRefineTpsSmoothing = 1.0;
+// The spline is evaluated on a grid this many pixels apart and interpolated in between.
+constexpr int kTpsGridStep = 4;
 
 using Point2 = std::array<double, 2>;
 
@@ -120,6 +130,75 @@ double ray_exit(const std::vector<cv::Point2f>& hull, const Point2& centre, cons
   return best;
 }
 
+// Least-squares 2x3 affine map taking `from` to `to` (same length, at least 3 points).
+cv::Matx23d fit_affine(const std::vector<Point2>& from, const std::vector<Point2>& to) {
+  const int n = int(from.size());
+  cv::Mat a(n, 3, CV_64F), b(n, 2, CV_64F), x;
+  for (int i = 0; i < n; ++i) {
+    a.at<double>(i, 0) = from[i][0], a.at<double>(i, 1) = from[i][1], a.at<double>(i, 2) = 1;
+    b.at<double>(i, 0) = to[i][0], b.at<double>(i, 1) = to[i][1];
+  }
+  cv::solve(a, b, x, cv::DECOMP_SVD);
+  return {x.at<double>(0, 0), x.at<double>(1, 0), x.at<double>(2, 0),
+          x.at<double>(0, 1), x.at<double>(1, 1), x.at<double>(2, 1)};
+}
+
+Point2 apply(const cv::Matx23d& m, const Point2& p) {
+  return {m(0, 0) * p[0] + m(0, 1) * p[1] + m(0, 2), m(1, 0) * p[0] + m(1, 1) * p[1] + m(1, 2)};
+}
+
+// Root-mean-square distance of points from their centroid: a rotation-free size.
+double spread(const std::vector<Point2>& points) {
+  Point2 c{0, 0};
+  for (const Point2& p : points) c = {c[0] + p[0] / points.size(), c[1] + p[1] / points.size()};
+  double sum = 0;
+  for (const Point2& p : points)
+    sum += (p[0] - c[0]) * (p[0] - c[0]) + (p[1] - c[1]) * (p[1] - c[1]);
+  return std::sqrt(sum / points.size());
+}
+
+// Thin-plate spline from control points to targets, smoothed by `smoothing` (the identity of
+// the kernel matrix gets it added, so the map only approximates the targets).
+class ThinPlateSpline {
+ public:
+  ThinPlateSpline(const std::vector<Point2>& from, const std::vector<Point2>& to, double smoothing)
+      : from_(from) {
+    const int n = int(from.size());
+    cv::Mat l = cv::Mat::zeros(n + 3, n + 3, CV_64F), b = cv::Mat::zeros(n + 3, 2, CV_64F);
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) l.at<double>(i, j) = kernel(from[i], from[j]);
+      l.at<double>(i, i) += smoothing;
+      const double row[3] = {1, from[i][0], from[i][1]};
+      for (int k = 0; k < 3; ++k) l.at<double>(i, n + k) = l.at<double>(n + k, i) = row[k];
+      b.at<double>(i, 0) = to[i][0], b.at<double>(i, 1) = to[i][1];
+    }
+    cv::solve(l, b, weights_, cv::DECOMP_SVD);
+  }
+
+  Point2 operator()(const Point2& p) const {
+    const int n = int(from_.size());
+    Point2 out{0, 0};
+    for (int k = 0; k < 2; ++k) {
+      out[k] = weights_.at<double>(n, k) + weights_.at<double>(n + 1, k) * p[0] +
+               weights_.at<double>(n + 2, k) * p[1];
+    }
+    for (int i = 0; i < n; ++i) {
+      const double u = kernel(p, from_[i]);
+      out[0] += weights_.at<double>(i, 0) * u;
+      out[1] += weights_.at<double>(i, 1) * u;
+    }
+    return out;
+  }
+
+ private:
+  static double kernel(const Point2& a, const Point2& b) {
+    const double r2 = (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]);
+    return r2 > 1e-12 ? r2 * std::log(r2) : 0.0;
+  }
+  std::vector<Point2> from_;
+  cv::Mat weights_;
+};
+
 // dlib's HOG detector keeps scratch buffers in the object: one per thread.
 dlib::frontal_face_detector& hog_detector() {
   static thread_local dlib::frontal_face_detector detector = dlib::get_frontal_face_detector();
@@ -166,6 +245,7 @@ std::string no_face_message(const std::string& label) {
 
 struct FaceAnalyzer::Models {
   dlib::shape_predictor predictor;
+  std::vector<Point2> mean_shape;  // the predictor's start shape, in its unit box
   std::unique_ptr<detail::MeshModels> mesh;
   CanonicalMesh canonical;
   double load_ms = 0.0;
@@ -215,6 +295,14 @@ std::shared_ptr<const FaceAnalyzer> FaceAnalyzer::load() {
   const std::filesystem::path predictor = core::asset_path("dlib_landmarks68");
   try {
     dlib::deserialize(predictor.string()) >> m.predictor;
+    // The file starts with the format version and the start shape (dlib's serialize order).
+    std::ifstream in(predictor, std::ios::binary);
+    int version = 0;
+    dlib::matrix<float, 0, 1> start;
+    dlib::deserialize(version, in);
+    dlib::deserialize(start, in);
+    if (start.size() != 2 * 68) throw std::runtime_error("not a 68-point predictor");
+    for (int i = 0; i < 68; ++i) m.mean_shape.push_back({start(2 * i), start(2 * i + 1)});
   } catch (const std::exception& e) {
     throw Error(ErrorCode::kAssetMissing, predictor.string() + ": cannot be read (" + e.what() +
                                               "); run deploy/install_assets.sh again");
@@ -266,6 +354,13 @@ std::vector<Detection> FaceAnalyzer::detect_dlib(const cv::Mat& bgr) const {
 std::vector<Detection> FaceAnalyzer::detect_blazeface(const cv::Mat& bgr) const {
   check_bgr(bgr, "image");
   std::vector<Detection> out = models_->mesh->blazeface(bgr, kBlazefaceMinScore);
+  if (out.empty()) {
+    const int pad = int(std::lround((kBlazefaceZoomOut - 1) / 2 * std::max(bgr.cols, bgr.rows)));
+    cv::Mat canvas;
+    cv::copyMakeBorder(bgr, canvas, pad, pad, pad, pad, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+    out = models_->mesh->blazeface(canvas, kBlazefaceMinScore);
+    for (Detection& d : out) d.box.x -= pad, d.box.y -= pad;
+  }
   sort_largest_first(out);
   return out;
 }
@@ -282,6 +377,89 @@ Landmarks68 FaceAnalyzer::dlib_landmarks(const cv::Mat& bgr, const FaceBox& box)
     points[i] = {double(shape.part(i).x()), double(shape.part(i).y())};
   }
   return points;
+}
+
+namespace {
+
+// dlib's predictor on a warped image that holds its unit box, `scale` pixels a side,
+// kRefineMargin sides from the corner. Points in warped pixels.
+std::vector<Point2> predict_warped(const dlib::shape_predictor& predictor, const cv::Mat& warped,
+                                   double scale) {
+  const long lo = std::lround(kRefineMargin * scale), hi = std::lround((1 + kRefineMargin) * scale);
+  const dlib::full_object_detection shape =
+      predictor(dlib::cv_image<dlib::bgr_pixel>(warped), dlib::rectangle(lo, lo, hi - 1, hi - 1));
+  std::vector<Point2> points(shape.num_parts());
+  for (unsigned long i = 0; i < shape.num_parts(); ++i) {
+    points[i] = {double(shape.part(i).x()), double(shape.part(i).y())};
+  }
+  return points;
+}
+
+}  // namespace
+
+Landmarks68 FaceAnalyzer::refine_landmarks(const cv::Mat& bgr, const Landmarks68& start) const {
+  check_bgr(bgr, "image");
+  if (start.size() != 68) {
+    throw Error(ErrorCode::kInvalidArgument, "landmark refinement needs 68 starting points");
+  }
+  const std::vector<Point2>& mean = models_->mean_shape;
+  std::vector<Point2> points(start.begin(), start.end());
+  // dlib's regression trees only move a shape a little from where they start, so exaggerated
+  // faces (caricatures, cartoons) keep a normal face's proportions. Warp the image so that the
+  // current estimate lands on the predictor's start shape, predict there and map back: the
+  // predictor sees a near-normal face and only corrects what is left. Affine warps first (they
+  // undo stretch and shear), then a smooth spline (it undoes local exaggeration).
+  for (int pass = 0; pass <= kRefineAffinePasses; ++pass) {
+    const double scale = spread(points) / spread(mean);  // image pixels per unit-box side
+    const int side = int(std::lround((1 + 2 * kRefineMargin) * scale));
+    if (side < 16) break;  // a face this small gives dlib nothing to work with
+    std::vector<Point2> target(mean.size());
+    for (size_t i = 0; i < mean.size(); ++i) {
+      target[i] = {(mean[i][0] + kRefineMargin) * scale, (mean[i][1] + kRefineMargin) * scale};
+    }
+    cv::Mat warped;
+    if (pass < kRefineAffinePasses) {
+      const cv::Matx23d to_image = fit_affine(target, points);
+      cv::warpAffine(bgr, warped, cv::Mat(to_image), cv::Size(side, side),
+                     cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+      const std::vector<Point2> found = predict_warped(models_->predictor, warped, scale);
+      for (size_t i = 0; i < points.size(); ++i) points[i] = apply(to_image, found[i]);
+      continue;
+    }
+    // The spline works in unit-box coordinates so that its smoothing does not depend on size.
+    std::vector<Point2> unit(mean.size());
+    for (size_t i = 0; i < mean.size(); ++i) unit[i] = {target[i][0] / scale, target[i][1] / scale};
+    const ThinPlateSpline to_image(unit, points, kRefineTpsSmoothing);
+    const int cells = (side + kTpsGridStep - 1) / kTpsGridStep + 1;
+    cv::Mat grid_x(cells, cells, CV_32F), grid_y(cells, cells, CV_32F);
+    for (int y = 0; y < cells; ++y) {
+      for (int x = 0; x < cells; ++x) {
+        const Point2 p = to_image({x * kTpsGridStep / scale, y * kTpsGridStep / scale});
+        grid_x.at<float>(y, x) = float(p[0]), grid_y.at<float>(y, x) = float(p[1]);
+      }
+    }
+    cv::Mat map_x(side, side, CV_32F), map_y(side, side, CV_32F);
+    for (int y = 0; y < side; ++y) {  // bilinear between grid nodes
+      for (int x = 0; x < side; ++x) {
+        const int gx = x / kTpsGridStep, gy = y / kTpsGridStep;
+        const float fx = float(x % kTpsGridStep) / kTpsGridStep;
+        const float fy = float(y % kTpsGridStep) / kTpsGridStep;
+        const auto lerp = [&](const cv::Mat& g) {
+          const float top = g.at<float>(gy, gx) * (1 - fx) + g.at<float>(gy, gx + 1) * fx;
+          const float bottom =
+              g.at<float>(gy + 1, gx) * (1 - fx) + g.at<float>(gy + 1, gx + 1) * fx;
+          return top * (1 - fy) + bottom * fy;
+        };
+        map_x.at<float>(y, x) = lerp(grid_x), map_y.at<float>(y, x) = lerp(grid_y);
+      }
+    }
+    cv::remap(bgr, warped, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    const std::vector<Point2> found = predict_warped(models_->predictor, warped, scale);
+    for (size_t i = 0; i < points.size(); ++i) {
+      points[i] = to_image({found[i][0] / scale, found[i][1] / scale});
+    }
+  }
+  return Landmarks68(points.begin(), points.end());
 }
 
 namespace {
@@ -380,32 +558,15 @@ FaceResult FaceAnalyzer::analyze(const cv::Mat& bgr, const FaceOptions& options)
     detections.push_back({*options.box, 1.0});
     found_by = "box_hint";
   } else {
-    if (options.method != Method::kBlazeface) {
-      time(result.timings.detection_ms, [&] { detections = detect_dlib(bgr); });
-      found_by = "dlib_hog";
-    }
-    if (!detections.empty() && options.method == Method::kAuto) {
-      // HOG also fires on face-like prints (a mission patch); a box BlazeFace does not confirm
-      // is dropped when BlazeFace sees a face elsewhere.
-      std::vector<Detection> blaze;
-      time(result.timings.detection_ms, [&] { blaze = detect_blazeface(bgr); });
-      std::vector<Detection> confirmed;
-      for (const Detection& d : detections) {
-        const bool seen = std::any_of(blaze.begin(), blaze.end(), [&](const Detection& b) {
-          return detail::box_iou(d.box, b.box) >= kConfirmIou;
-        });
-        if (seen) confirmed.push_back(d);
-      }
-      if (!blaze.empty() && confirmed.empty()) {
-        detections = blaze;
-        found_by = "blazeface";
-      } else if (!blaze.empty()) {
-        detections = confirmed;
-      }
-    }
-    if (detections.empty() && options.method != Method::kDlib) {
+    // BlazeFace first: it finds faces on artworks too, and it ignores the face-like prints
+    // (a mission patch) HOG fires on. HOG is the fallback where BlazeFace sees nothing.
+    if (options.method != Method::kDlib) {
       time(result.timings.detection_ms, [&] { detections = detect_blazeface(bgr); });
       found_by = "blazeface";
+    }
+    if (detections.empty() && options.method != Method::kBlazeface) {
+      time(result.timings.detection_ms, [&] { detections = detect_dlib(bgr); });
+      found_by = "dlib_hog";
     }
   }
   if (detections.empty()) throw Error(ErrorCode::kNoFace, no_face_message(options.label));
@@ -418,6 +579,11 @@ FaceResult FaceAnalyzer::analyze(const cv::Mat& bgr, const FaceOptions& options)
     time(result.timings.landmarks_ms,
          [&] { face.landmarks68 = mesh_to_landmarks68(face.mesh468); });
     face.detector = "blazeface+facemesh";
+    if (options.method == Method::kAuto) {
+      time(result.timings.landmarks_ms,
+           [&] { face.landmarks68 = refine_landmarks(bgr, face.landmarks68); });
+      face.detector += "+dlib68";
+    }
     return result;
   }
   time(result.timings.landmarks_ms, [&] { face.landmarks68 = dlib_landmarks(bgr, face.box); });

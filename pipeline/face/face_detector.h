@@ -3,11 +3,13 @@
 // cv::Mat in, plain structs out; no torch here. Coordinates are image pixels (x right, y down);
 // mesh z has the same pixel scale as x and y (smaller = closer to the camera).
 //
-// Two detection paths, chosen by measurement (see `portrait3d eval-detection`):
-//  - "dlib_hog+dlib68": dlib's HOG detector and its 68-point predictor (best on photos);
+// Paths, chosen by measurement (see `portrait3d eval-detection`):
+//  - "dlib_hog+dlib68": dlib's HOG detector and its 68-point predictor (the paper's baseline;
+//    HOG misses most paintings, cartoons and sketches);
 //  - "blazeface+facemesh": MediaPipe BlazeFace box, then the face mesh, mapped to the 68 points
-//    through the canonical VTX68 table with the jaw moved onto the face silhouette (works on
-//    paintings, cartoons, caricatures and sketches where HOG finds nothing).
+//    through the canonical VTX68 table with the jaw moved onto the face silhouette;
+//  - "blazeface+facemesh+dlib68" (the default): those mesh points refined by dlib's predictor
+//    on the image warped so that they sit on the predictor's mean shape (refine_landmarks).
 
 #include <array>
 #include <memory>
@@ -31,8 +33,8 @@ struct Detection {
 };
 
 enum class Method {
-  kAuto,       // dlib HOG + dlib68 when HOG finds a face that BlazeFace confirms (or
-               // BlazeFace sees none), else BlazeFace + face mesh
+  kAuto,       // BlazeFace + face mesh + refine_landmarks; dlib HOG + dlib68 where BlazeFace
+               // finds no face
   kDlib,       // dlib only (the baseline); kNoFace when HOG finds nothing
   kBlazeface,  // BlazeFace + face mesh only
 };
@@ -55,7 +57,7 @@ struct Face {
   FaceBox box;  // the detection box (or the supplied one)
   Landmarks68 landmarks68;
   Mesh468 mesh468;       // empty when with_mesh is false and the mesh was not needed
-  std::string detector;  // "dlib_hog+dlib68", "blazeface+facemesh", "supplied", "box_hint+..."
+  std::string detector;  // "blazeface+facemesh+dlib68", "dlib_hog+dlib68", "supplied", ...
   double score = 0.0;    // detector confidence (HOG score or BlazeFace probability)
 };
 
@@ -98,6 +100,10 @@ class FaceAnalyzer {
   Mesh468 face_mesh_from_landmarks(const cv::Mat& bgr, const Landmarks68& landmarks) const;
   // 68 iBUG points from the mesh (VTX68, jaw on the silhouette).
   Landmarks68 mesh_to_landmarks68(const Mesh468& mesh) const;
+  // 68 points re-predicted by dlib on the image warped so that `start` lands on dlib's mean
+  // shape: twice by an affine map, then once by a smooth thin-plate spline. Starting from mesh
+  // points this lowers the error on caricatures, whose proportions dlib alone keeps too normal.
+  Landmarks68 refine_landmarks(const cv::Mat& bgr, const Landmarks68& start) const;
 
   const CanonicalMesh& canonical() const;
   double load_ms() const;  // time the models took to load

@@ -51,8 +51,7 @@ torch::Tensor output_with_last_dim(const std::map<std::string, torch::Tensor>& o
   throw Error(ErrorCode::kInternal, std::string("facemesh model has no ") + what + " output");
 }
 
-}  // namespace
-
+// Intersection over union of two boxes, 0 when they do not overlap.
 double box_iou(const FaceBox& a, const FaceBox& b) {
   const double x0 = std::max(a.x, b.x), y0 = std::max(a.y, b.y);
   const double x1 = std::min(a.x + a.width, b.x + b.width);
@@ -61,6 +60,8 @@ double box_iou(const FaceBox& a, const FaceBox& b) {
   const double uni = a.width * a.height + b.width * b.height - inter;
   return uni > 0 ? inter / uni : 0.0;
 }
+
+}  // namespace
 
 MeshModels::MeshModels()
     : blazeface_(tfjs::GraphModel::load(core::asset_path("blazeface_json"))),

@@ -26,9 +26,6 @@ struct MeshCrop {
   double confidence = 0.0;     // the model's face flag, 0..1
 };
 
-// Intersection over union of two boxes, 0 when they do not overlap.
-double box_iou(const FaceBox& a, const FaceBox& b);
-
 class MeshModels {
  public:
   MeshModels();  // loads assets blazeface_json and facemesh_json

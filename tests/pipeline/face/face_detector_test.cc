@@ -49,7 +49,7 @@ TEST(FaceDetector, FindsFaceOnPhotosWithLandmarksInsideTheBox) {
     const FaceResult result = analyzer().analyze(image);
     const Face& face = result.face;
     EXPECT_GE(result.faces_found, 1);
-    EXPECT_EQ(face.detector, "dlib_hog+dlib68");
+    EXPECT_EQ(face.detector, "blazeface+facemesh+dlib68");
     ASSERT_EQ(face.landmarks68.size(), 68u);
     ASSERT_EQ(face.mesh468.size(), 468u);
     // dlib's box runs from the brows to the chin: allow a margin for jaw and chin points.
@@ -154,8 +154,9 @@ TEST(FaceDetector, SuppliedLandmarksPassThrough) {
 TEST(FaceDetector, BoxHintReplacesDetection) {
   const cv::Mat image = photo("grace_hopper.jpg");
   ASSERT_FALSE(image.empty());
-  const FaceResult detected = analyzer().analyze(image);
   FaceOptions options;
+  options.method = Method::kDlib;
+  const FaceResult detected = analyzer().analyze(image, options);
   options.box = detected.face.box;
   const FaceResult hinted = analyzer().analyze(image, options);
   EXPECT_EQ(hinted.face.detector, "box_hint+dlib68");
@@ -219,7 +220,7 @@ TEST(FaceDetector, CanonicalMeshIsConsistent) {
 }
 
 // On the research caricatures when present: a face on every one, and the mean error stays at
-// what was measured (10.9%; the 8% target is not met yet, see eval-detection).
+// what was measured (9.6%; the 8% target is not met yet, see eval-detection).
 // The research copy of the astronaut photo makes dlib's HOG fire on the mission patch on her
 // chest, a larger box than her face; BlazeFace does not confirm it, so her face is used.
 TEST(FaceDetector, FaceLikePrintIsNotTakenForTheFace) {
@@ -234,7 +235,7 @@ TEST(FaceDetector, FaceLikePrintIsNotTakenForTheFace) {
   EXPECT_GT(dlib_only.face.box.y, 250.0) << "dlib alone no longer picks the patch";
   options.method = Method::kAuto;
   const FaceResult result = analyzer().analyze(bgr, options);
-  EXPECT_EQ(result.face.detector, "dlib_hog+dlib68");
+  EXPECT_EQ(result.face.detector, "blazeface+facemesh+dlib68");
   EXPECT_LT(result.face.box.y + result.face.box.height, 200.0);  // the face, above the suit
   EXPECT_LT(mean_y(result.face.landmarks68, 36, 47), 160.0);     // her eyes
 }
@@ -258,7 +259,65 @@ TEST(FaceDetector, CaricatureErrorDoesNotRegress) {
   }
   ASSERT_GT(n, 0);
   EXPECT_EQ(n, 35);
-  EXPECT_LE(sum / n, 0.115);
+  EXPECT_LE(sum / n, 0.10);
+}
+
+Landmarks68 affine_moved(const Landmarks68& points, const cv::Matx23d& m) {
+  Landmarks68 out;
+  for (const auto& p : points) {
+    out.push_back(
+        {m(0, 0) * p[0] + m(0, 1) * p[1] + m(0, 2), m(1, 0) * p[0] + m(1, 1) * p[1] + m(1, 2)});
+  }
+  return out;
+}
+
+// Started from a stretched, sheared and shifted copy of dlib's points on a photo, the
+// refinement warps the image by that distortion's inverse and finds the face again.
+TEST(FaceDetector, RefinementUndoesADistortedStart) {
+  const cv::Mat image = photo("grace_hopper.jpg");
+  ASSERT_FALSE(image.empty());
+  FaceOptions options;
+  options.method = Method::kDlib;
+  options.with_mesh = false;
+  const Landmarks68 dlib_points = analyzer().analyze(image, options).face.landmarks68;
+  double cx = 0, cy = 0;
+  for (const auto& p : dlib_points) cx += p[0] / 68, cy += p[1] / 68;
+  // About the face centre: x 0.9, y 1.2, some shear, 12 px right.
+  const cv::Matx23d distort(0.9, 0.1, 12 + cx - 0.9 * cx - 0.1 * cy, 0.0, 1.2, cy - 1.2 * cy);
+  const Landmarks68 start = affine_moved(dlib_points, distort);
+  ASSERT_GT(normalised_mean_error(start, dlib_points), 0.10);
+  // dlib from its mean shape in a HOG box and dlib from a warped start differ by about 4%.
+  const Landmarks68 refined = analyzer().refine_landmarks(image, start);
+  EXPECT_LT(normalised_mean_error(refined, dlib_points), 0.06);
+  EXPECT_LT(normalised_mean_error(analyzer().refine_landmarks(image, dlib_points), dlib_points),
+            0.06);
+  EXPECT_THROW(analyzer().refine_landmarks(image, Landmarks68(67, {1.0, 1.0})), Error);
+}
+
+// Faces that fill the frame (the anime close-up) and rough paintings (Van Gogh) are found:
+// BlazeFace looks again on a zoomed-out canvas, and its box lies on the face.
+TEST(FaceDetector, FindsAFaceOnEveryDevArtwork) {
+  const fs::path dir = fs::path(P3D_SOURCE_DIR) / ".." / "shared" / "data" / "images" / "style";
+  if (!fs::exists(dir / "anime_16031200.jpg")) GTEST_SKIP() << "no research data at " << dir;
+  for (const fs::path& file : core::image_files_in(dir)) {
+    SCOPED_TRACE(file.filename().string());
+    FaceOptions options;
+    options.with_mesh = false;
+    const cv::Mat bgr = core::read_image_file(file, file.filename().string());
+    const FaceResult result = analyzer().analyze(bgr, options);
+    EXPECT_EQ(result.face.detector, "blazeface+facemesh+dlib68");
+    const cv::Rect2d image_rect(0, 0, bgr.cols, bgr.rows);
+    const cv::Rect2d box(result.face.box.x, result.face.box.y, result.face.box.width,
+                         result.face.box.height);
+    EXPECT_GT((box & image_rect).area(), 0.8 * box.area());
+  }
+  const cv::Mat anime = core::read_image_file(dir / "anime_16031200.jpg", "anime");
+  const std::vector<Detection> found = analyzer().detect_blazeface(anime);
+  ASSERT_FALSE(found.empty());
+  // The face spans about x 270-900 of the 1024 px image, the eyes lie near y 500.
+  EXPECT_GT(found[0].box.width, 400.0);
+  EXPECT_LT(found[0].box.y, 500.0);
+  EXPECT_GT(found[0].box.y + found[0].box.height, 500.0);
 }
 
 }  // namespace

@@ -41,7 +41,7 @@ TEST(LandmarksCommand, WritesJsonAndOverlayForAPhoto) {
   EXPECT_EQ(json["image"]["height"], 600);
   ASSERT_EQ(json["faces"].size(), 1u);
   const auto& face = json["faces"][0];
-  EXPECT_EQ(face["detector"], "dlib_hog+dlib68");
+  EXPECT_EQ(face["detector"], "blazeface+facemesh+dlib68");
   ASSERT_EQ(face["landmarks68"].size(), 68u);
   ASSERT_EQ(face["mesh468"].size(), 468u);
   EXPECT_EQ(face["mesh468"][0].size(), 3u);
@@ -61,7 +61,9 @@ TEST(LandmarksCommand, WritesJsonAndOverlayForAPhoto) {
 
 TEST(LandmarksCommand, StdoutIsJsonWhenNoOutFile) {
   ASSERT_TRUE(fs::exists(kPhoto));
-  const auto r = run_portrait3d("--log-level off landmarks " + kPhoto.string() + " --no-mesh");
+  // --no-mesh skips the mesh where dlib alone gives the points (the default path needs it).
+  const auto r =
+      run_portrait3d("--log-level off landmarks " + kPhoto.string() + " --method dlib --no-mesh");
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json json = nlohmann::json::parse(r.output);
   EXPECT_EQ(json["faces"][0]["landmarks68"].size(), 68u);
