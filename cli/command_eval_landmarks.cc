@@ -73,21 +73,46 @@ int run_eval_landmarks(Args& args) {
   const translation::EvalTable table = translation::evaluate_translation(models, photos, art);
 
   std::cout << "FID on the 32 PCA coefficients (space of " << model.string() << ", "
-            << table.pca_explained * 100 << "% variance kept) vs " << table.art
-            << " held-out real art sets (originals + mirror images);\n"
-            << table.photos << " held-out photos, each translated with every held-out style\n\n";
-  std::printf("%-62s %10s %8s\n", "method", "FID", "sets");
+            << table.pca_explained * 100 << "% variance kept); " << table.photos
+            << " held-out photos, each translated with every one of " << table.art
+            << " held-out art sets (originals + mirror images)\n"
+            << "  paper: reference = the same " << table.art << " styles (covariance rank "
+            << table.reference_rank << " of 32)\n"
+            << "  cross: styles from one half of the held-out caricatures, reference = the other "
+            << table.half << " sets, mean of both directions\n"
+            << "  LW: the same with Ledoit-Wolf shrunk covariances\n"
+            << "  offset: mean |l_z - l_x| (PCA units); follows: mean cosine of l_z - l_x with "
+               "the linear offset\n\n";
+  std::printf("%-46s %8s %8s %8s %8s %7s %7s %5s\n", "method", "paper", "paper LW", "cross",
+              "cross LW", "offset", "follows", "sets");
   for (const translation::EvalRow& row : table.rows) {
-    std::printf("%-62s %10.3f %8zu\n", row.method.c_str(), row.fid, row.samples);
+    std::printf("%-46s %8.3f %8.3f %8.3f %8.3f", row.method.c_str(), row.fid, row.fid_shrunk,
+                row.fid_cross, row.fid_cross_shrunk);
+    if (row.translates) {
+      std::printf(" %7.3f %7.3f %5zu\n", row.offset, row.follows, row.samples);
+    } else {
+      std::printf(" %7s %7s %5zu\n", "-", "-", row.samples);
+    }
   }
-  // rows: [reference], none, linear, full, ablation, extras
+  // rows: [reference], copy, none, linear, full, ablation, extras
   const size_t first_model = table.rows.size() - models.size();
-  const double none = table.rows[first_model - 2].fid, linear = table.rows[first_model - 1].fid;
-  const double full = table.rows[first_model].fid;
-  std::printf(
-      "\nfull network vs no translation: %.3f lower (%.1f%%); vs linear: %.3f lower (%.1f%%)\n",
-      none - full, 100 * (none - full) / none, linear - full, 100 * (linear - full) / linear);
-  return full < none && full < linear ? 0 : 3;
+  const translation::EvalRow& none = table.rows[first_model - 2];
+  const translation::EvalRow& linear = table.rows[first_model - 1];
+  const translation::EvalRow& full = table.rows[first_model];
+  bool beats = true;
+  for (const auto& [label, field] :
+       {std::pair{"paper", &translation::EvalRow::fid},
+        std::pair{"paper LW", &translation::EvalRow::fid_shrunk},
+        std::pair{"cross", &translation::EvalRow::fid_cross},
+        std::pair{"cross LW", &translation::EvalRow::fid_cross_shrunk}}) {
+    const double n = none.*field, l = linear.*field, f = full.*field;
+    std::printf(
+        "%s: full network vs no translation %.3f lower (%.1f%%), vs linear %.3f lower "
+        "(%.1f%%)\n",
+        label, n - f, 100 * (n - f) / n, l - f, 100 * (l - f) / l);
+    beats = beats && f < n && f < l;
+  }
+  return beats ? 0 : 3;
 }
 
 P3D_COMMAND("eval-landmarks",

@@ -30,9 +30,9 @@ void print_epoch(const translation::EpochReport& r) {
 
 int run_train_landmarks(Args& args) {
   args.parse({"photo-landmarks", "art-landmarks", "out", "seed", "epochs", "batch", "class-weight",
-              "kl-weight", "classes", "synthetic-art", "art-holdout", "photo-holdout", "jitter",
-              "train-threads"},
-             {});
+              "kl-weight", "instance-noise", "classes", "synthetic-art", "art-holdout",
+              "photo-holdout", "jitter", "train-threads"},
+             {"torch-init"});
   if (args.help()) {
     std::cout << "Flags (lists are comma-separated; defaults read ../shared/data/landmarks):\n"
                  "  --photo-landmarks F,..  300-W CSV files or 68-line 'x y' files/folders\n"
@@ -42,6 +42,8 @@ int run_train_landmarks(Args& args) {
                  "  --epochs A,B            stage A and stage B epochs (30,100)\n"
                  "  --batch N (32)  --class-weight W (0.1; 0 = ablation)  --classes K (auto)\n"
                  "  --kl-weight W           weight of the style-code KL term (10)\n"
+                 "  --instance-noise S      discriminator input noise std, annealed to 0 (0)\n"
+                 "  --torch-init            torch's default init of the MLP stacks (ablation)\n"
                  "  --synthetic-art N       add N synthetic exaggerations of photos (0)\n"
                  "  --art-holdout N (10)  --photo-holdout F (0.1)  --jitter PX (4)\n"
                  "  --train-threads N       torch threads for training (1)\n";
@@ -61,6 +63,8 @@ int run_train_landmarks(Args& args) {
   options.batch = args.int_or("batch", options.batch, 2, 4096);
   options.class_weight = args.double_or("class-weight", options.class_weight, 0.0, 100.0);
   options.kl_weight = args.double_or("kl-weight", options.kl_weight, 0.0, 1000.0);
+  options.instance_noise = args.double_or("instance-noise", options.instance_noise, 0.0, 100.0);
+  options.preserve_signal_init = !args.has("torch-init");
   options.classes = args.int_or("classes", 0, 0, 1000);
   options.synthetic_art = args.int_or("synthetic-art", 0, 0, 1000000);
   options.art_holdout = args.int_or("art-holdout", options.art_holdout, 0, 1000000);

@@ -1,5 +1,7 @@
 #include "pipeline/translation/evaluation.h"
 
+#include <array>
+#include <functional>
 #include <map>
 #include <set>
 
@@ -28,21 +30,99 @@ std::vector<Landmarks> pick(const std::vector<LandmarkSample>& samples, const nl
   return picked;
 }
 
-// Rows of PCA coefficients in the reference model's space.
-class Space {
+using Translate = std::function<Landmarks(const Landmarks& content, const Landmarks& style)>;
+
+Eigen::MatrixXd stack(const std::vector<Eigen::VectorXd>& rows) {
+  Eigen::MatrixXd m(rows.size(), rows.empty() ? 0 : rows[0].size());
+  for (size_t i = 0; i < rows.size(); ++i) m.row(i) = rows[i].transpose();
+  return m;
+}
+
+int covariance_rank(const Eigen::MatrixXd& samples) {
+  const Eigen::MatrixXd centred = samples.rowwise() - samples.colwise().mean();
+  const Eigen::VectorXd values =
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(centred.transpose() * centred).eigenvalues();
+  return int((values.array() > 1e-9 * values.maxCoeff()).count());
+}
+
+// The held-out data in the reference model's PCA space, with the two cross-fitting halves.
+class Protocol {
  public:
-  explicit Space(const ModelGeometry& model) : model_(model) {}
-  void add(const Landmarks& pixels) { rows_.push_back(model_.encode(model_.align(pixels))); }
-  Eigen::MatrixXd matrix() const {
-    Eigen::MatrixXd m(rows_.size(), rows_.empty() ? 0 : rows_[0].size());
-    for (size_t i = 0; i < rows_.size(); ++i) m.row(i) = rows_[i].transpose();
-    return m;
+  Protocol(const ModelGeometry& model, std::vector<Landmarks> content, std::vector<Landmarks> style,
+           std::vector<int> half)
+      : model_(model),
+        content_(std::move(content)),
+        style_(std::move(style)),
+        half_(std::move(half)) {
+    for (const Landmarks& x : content_) content_rows_.push_back(encode(x));
+    std::vector<Eigen::VectorXd> all, by_half[2];
+    for (size_t j = 0; j < style_.size(); ++j) {
+      all.push_back(encode(style_[j]));
+      by_half[half_[j]].push_back(all.back());
+    }
+    reference_ = stack(all);
+    for (int h = 0; h < 2; ++h) half_reference_[h] = stack(by_half[h]);
   }
-  size_t size() const { return rows_.size(); }
+
+  Eigen::VectorXd encode(const Landmarks& pixels) const {
+    return model_.encode(model_.align(pixels));
+  }
+  const Eigen::MatrixXd& reference() const { return reference_; }
+  size_t half_size() const { return size_t(half_reference_[0].rows()); }
+
+  // Every held-out photo with every held-out style; `linear` gives the offset direction.
+  EvalRow row(const std::string& name, const Translate& translate, const Translate& linear) const {
+    std::vector<Eigen::VectorXd> all, by_half[2];
+    EvalRow row{name};
+    for (size_t i = 0; i < content_.size(); ++i) {
+      for (size_t j = 0; j < style_.size(); ++j) {
+        const Eigen::VectorXd z = encode(translate(content_[i], style_[j]));
+        const Eigen::VectorXd offset = z - content_rows_[i];
+        const Eigen::VectorXd reference = encode(linear(content_[i], style_[j])) - content_rows_[i];
+        row.offset += offset.norm();
+        const double norms = offset.norm() * reference.norm();
+        if (norms > 0) row.follows += offset.dot(reference) / norms;
+        all.push_back(z);
+        by_half[half_[j]].push_back(z);
+      }
+    }
+    row.samples = all.size();
+    row.offset /= double(all.size());
+    row.follows /= double(all.size());
+    fill_distances(stack(all), {stack(by_half[0]), stack(by_half[1])}, row);
+    return row;
+  }
+
+  // Real art that is no translation: its distance to the held-out art.
+  EvalRow real_art_row(const std::string& name, const std::vector<Landmarks>& art) const {
+    std::vector<Eigen::VectorXd> rows;
+    for (const Landmarks& y : art) rows.push_back(encode(y));
+    const Eigen::MatrixXd m = stack(rows);
+    EvalRow row{name};
+    row.samples = rows.size();
+    row.translates = false;
+    // Not a translation: the same sets stand against each half.
+    fill_distances(m, {m, m}, row);
+    return row;
+  }
 
  private:
+  // `by_half[h]`: what was made from the styles of half h, measured against the other half.
+  void fill_distances(const Eigen::MatrixXd& all, const std::array<Eigen::MatrixXd, 2>& by_half,
+                      EvalRow& row) const {
+    row.fid = frechet_distance(all, reference_);
+    row.fid_shrunk = frechet_distance(all, reference_, true);
+    for (int h = 0; h < 2; ++h) {
+      row.fid_cross += 0.5 * frechet_distance(by_half[h], half_reference_[1 - h]);
+      row.fid_cross_shrunk += 0.5 * frechet_distance(by_half[h], half_reference_[1 - h], true);
+    }
+  }
+
   const ModelGeometry& model_;
-  std::vector<Eigen::VectorXd> rows_;
+  std::vector<Landmarks> content_, style_;
+  std::vector<int> half_;
+  std::vector<Eigen::VectorXd> content_rows_;
+  Eigen::MatrixXd reference_, half_reference_[2];
 };
 
 }  // namespace
@@ -66,47 +146,55 @@ EvalTable evaluate_translation(const std::vector<EvalModel>& models,
   const std::set<std::string> held(split.at("art_held_out").begin(),
                                    split.at("art_held_out").end());
   // Mirror images are as much real art as the originals: they double the tiny reference set.
+  // A set and its mirror image share a half, so no half sees the other's caricatures.
   const size_t originals = style.size();
-  for (size_t i = 0; i < originals; ++i) style.push_back(flip_landmarks(style[i]));
-  if (content.size() < 2 || style.size() < 2) {
+  std::vector<int> half;
+  for (size_t i = 0; i < originals; ++i) half.push_back(int(i % 2));
+  for (size_t i = 0; i < originals; ++i) {
+    style.push_back(flip_landmarks(style[i]));
+    half.push_back(half[i]);
+  }
+  if (content.size() < 2 || originals < 4) {
     throw Error(ErrorCode::kInvalidArgument, "the held-out split is too small to evaluate");
   }
-
-  Space real(reference), train_art(reference), none(reference), linear(reference);
-  for (const Landmarks& y : style) real.add(y);
+  std::vector<Landmarks> train_art;
   for (const LandmarkSample& s : art) {
     if (!held.count(s.id)) {
-      train_art.add(s.points);
-      train_art.add(flip_landmarks(s.points));
+      train_art.push_back(s.points);
+      train_art.push_back(flip_landmarks(s.points));
     }
   }
-  for (const Landmarks& x : content) none.add(x);
-  const LandmarkTranslator first(models[0].dir);
-  for (const Landmarks& x : content) {
-    for (const Landmarks& y : style) linear.add(first.translate_linear(x, y));
-  }
-  const Eigen::MatrixXd real_m = real.matrix();
+
+  const Protocol protocol(reference, content, style, half);
   EvalTable table;
   table.photos = content.size();
   table.art = style.size();
   table.art_train = train_art.size();
+  table.half = protocol.half_size();
+  table.reference_rank = covariance_rank(protocol.reference());
   table.pca_explained = reference.pca.explained;
+  const LandmarkTranslator first(models[0].dir);
+  const Translate linear = [&first](const Landmarks& x, const Landmarks& y) {
+    return first.translate_linear(x, y);
+  };
   if (train_art.size() >= 2) {
-    table.rows.push_back({"real training art (reference)",
-                          frechet_distance(train_art.matrix(), real_m), train_art.size()});
+    table.rows.push_back(protocol.real_art_row("real training art (reference)", train_art));
   }
-  table.rows.push_back(
-      {"no translation (l_z = l_x)", frechet_distance(none.matrix(), real_m), none.size()});
-  table.rows.push_back({"linear (l_x + aligned l_y - mean face)",
-                        frechet_distance(linear.matrix(), real_m), linear.size()});
+  table.rows.push_back(protocol.row(
+      "copy the style (l_z = l_y)", [](const Landmarks&, const Landmarks& y) { return y; },
+      linear));
+  table.rows.push_back(protocol.row(
+      "no translation (l_z = l_x)", [](const Landmarks& x, const Landmarks&) { return x; },
+      linear));
+  table.rows.push_back(protocol.row("linear (l_x + aligned l_y - mean face)", linear, linear));
   for (const EvalModel& m : models) {
     const LandmarkTranslator translator(m.dir);
-    Space translated(reference);
-    for (const Landmarks& x : content) {
-      for (const Landmarks& y : style) translated.add(translator.translate(x, y));
-    }
-    table.rows.push_back(
-        {m.name, frechet_distance(translated.matrix(), real_m), translated.size()});
+    table.rows.push_back(protocol.row(
+        m.name,
+        [&translator](const Landmarks& x, const Landmarks& y) {
+          return translator.translate(x, y);
+        },
+        linear));
   }
   return table;
 }

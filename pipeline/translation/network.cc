@@ -22,6 +22,21 @@ MlpStackImpl::MlpStackImpl(int in, int out, int blocks, int width) {
   register_module("layers", layers_);
 }
 
+void MlpStackImpl::preserve_signal_init() {
+  torch::NoGradGuard no_grad;
+  bool after_relu = false;
+  for (const auto& layer : layers_->children()) {
+    if (auto* linear = layer->as<torch::nn::LinearImpl>()) {
+      const double gain = after_relu ? std::sqrt(2.0) : 1.0;
+      linear->weight.normal_(0.0, gain / std::sqrt(double(linear->weight.size(1))));
+      linear->bias.zero_();
+      after_relu = false;
+    } else {
+      after_relu = true;
+    }
+  }
+}
+
 torch::Tensor MlpStackImpl::forward(torch::Tensor x) {
   return layers_->forward(x);
 }
@@ -39,12 +54,15 @@ torch::Tensor FcNetImpl::forward(torch::Tensor x) {
   return layers_->forward(x);
 }
 
-TranslationNetImpl::TranslationNetImpl(int classes) {
+TranslationNetImpl::TranslationNetImpl(int classes, bool preserve_signal) {
   e_x = register_module("e_x", MlpStack(kPcaDim, kPcaDim, 8));
   g_x = register_module("g_x", MlpStack(kPcaDim, kPcaDim, 8));
   e_yc = register_module("e_yc", MlpStack(kPcaDim, kPcaDim, 8));
   e_ys = register_module("e_ys", MlpStack(kPcaDim, 2 * kStyleDim, 16));
   g_y = register_module("g_y", MlpStack(kPcaDim + kStyleDim, kPcaDim, 8));
+  if (preserve_signal) {
+    for (MlpStack* stack : {&e_x, &g_x, &e_yc, &e_ys, &g_y}) (*stack)->preserve_signal_init();
+  }
   discriminator =
       register_module("discriminator", FcNet(std::vector<int64_t>{kPcaDim, 32, 64, 256, 32, 2}));
   classifier = register_module("classifier",

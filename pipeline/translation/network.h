@@ -15,6 +15,11 @@ constexpr int kStyleDim = 16;  // style code
 class MlpStackImpl : public torch::nn::Module {
  public:
   MlpStackImpl(int in, int out, int blocks, int width = 64);
+  // Re-draws the weights with std gain / sqrt(fan_in) (gain sqrt(2) after a ReLU, else 1) and
+  // zero biases. Torch's default (std 1 / sqrt(3 fan_in)) shrinks the signal by sqrt(3) per
+  // Linear: through the 32 Linear layers of E_Y^S the input's effect on the code is ~1e-8,
+  // so the style code starts (and tends to stay) independent of the style.
+  void preserve_signal_init();
   torch::Tensor forward(torch::Tensor x);
 
  private:
@@ -41,7 +46,8 @@ struct StyleCode {
 
 class TranslationNetImpl : public torch::nn::Module {
  public:
-  explicit TranslationNetImpl(int classes);
+  // `preserve_signal`: MlpStack::preserve_signal_init on every stack (training's default).
+  explicit TranslationNetImpl(int classes, bool preserve_signal = false);
 
   // Photo branch: content code with a residual to the input, decoder with a residual to it.
   torch::Tensor encode_photo(torch::Tensor l_x);  // E_X

@@ -107,14 +107,37 @@ KMeans fit_kmeans(const Eigen::MatrixXd& samples, int k, uint64_t seed, int rest
   return best;
 }
 
-double frechet_distance(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+double ledoit_wolf_intensity(const Eigen::MatrixXd& samples) {
+  const Eigen::Index n = samples.rows(), d = samples.cols();
+  const Eigen::MatrixXd x = samples.rowwise() - samples.colwise().mean();
+  const Eigen::MatrixXd s = x.transpose() * x / double(n);
+  const double mu = s.trace() / double(d);
+  const double delta2 = (s - mu * Eigen::MatrixXd::Identity(d, d)).squaredNorm();
+  if (!(delta2 > 0)) return 1.0;
+  double beta2 = 0;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    beta2 += (x.row(k).transpose() * x.row(k) - s).squaredNorm();
+  }
+  beta2 /= double(n) * double(n);
+  return std::min(beta2, delta2) / delta2;
+}
+
+double frechet_distance(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, bool shrink) {
   if (a.rows() < 2 || b.rows() < 2 || a.cols() != b.cols()) {
     throw Error(ErrorCode::kInvalidArgument,
                 "Frechet distance needs two sets of at least 2 samples of equal dimension");
   }
   const Eigen::VectorXd mu_a = a.colwise().mean().transpose();
   const Eigen::VectorXd mu_b = b.colwise().mean().transpose();
-  const Eigen::MatrixXd s_a = covariance(a, mu_a), s_b = covariance(b, mu_b);
+  const auto estimate = [shrink](const Eigen::MatrixXd& samples, const Eigen::VectorXd& mean) {
+    const Eigen::MatrixXd s = covariance(samples, mean);
+    if (!shrink) return s;
+    const double rho = ledoit_wolf_intensity(samples);
+    const double mu = s.trace() / double(s.rows());
+    return Eigen::MatrixXd((1.0 - rho) * s +
+                           rho * mu * Eigen::MatrixXd::Identity(s.rows(), s.cols()));
+  };
+  const Eigen::MatrixXd s_a = estimate(a, mu_a), s_b = estimate(b, mu_b);
   const Eigen::MatrixXd root_a = symmetric_sqrt(s_a);
   const Eigen::MatrixXd cross = symmetric_sqrt(root_a * s_b * root_a);
   return (mu_a - mu_b).squaredNorm() + (s_a + s_b - 2.0 * cross).trace();

@@ -31,7 +31,13 @@ KMeans fit_kmeans(const Eigen::MatrixXd& samples, int k, uint64_t seed, int rest
 
 // Frechet distance between Gaussians fitted to the rows of a and b:
 // |mu_a - mu_b|^2 + tr(S_a + S_b - 2 (S_a^1/2 S_b S_a^1/2)^1/2), square roots by symmetric
-// eigen-decomposition (negative round-off eigenvalues clamped to 0).
-double frechet_distance(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b);
+// eigen-decomposition (negative round-off eigenvalues clamped to 0). `shrink`: each
+// covariance is the Ledoit-Wolf (2004) estimate, shrunk towards (tr S / d) I by the
+// intensity that minimises its expected error; with fewer samples than dimensions the raw
+// sample covariance is rank-deficient and its square-root terms are mostly noise.
+double frechet_distance(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, bool shrink = false);
+
+// The Ledoit-Wolf shrinkage intensity in [0, 1] of the rows of `samples`.
+double ledoit_wolf_intensity(const Eigen::MatrixXd& samples);
 
 }  // namespace p3d::translation

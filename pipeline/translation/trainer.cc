@@ -195,7 +195,7 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
     ++class_sizes[model.classes.nearest(art_coefficients.row(i).transpose())];
   }
 
-  TranslationNet net(classes);
+  TranslationNet net(classes, options.preserve_signal_init);
   const Augmenter augmenter(model, options.jitter_px);
   TrainResult result;
   result.classes = classes;
@@ -262,8 +262,12 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
           code.mean + torch::randn_like(code.mean) * (0.5 * code.log_var).exp();
       const torch::Tensor l_z = net->decode_art(c_x, s_y);
 
-      const torch::Tensor d_real = net->discriminator(y);
-      const torch::Tensor d_fake = net->discriminator(l_z.detach());
+      const double sigma = options.instance_noise * (1.0 - double(epoch) / options.epochs_b);
+      const auto noisy = [sigma](const torch::Tensor& t) {
+        return sigma > 0 ? t + sigma * torch::randn_like(t) : t;
+      };
+      const torch::Tensor d_real = net->discriminator(noisy(y));
+      const torch::Tensor d_fake = net->discriminator(noisy(l_z.detach()));
       const torch::Tensor d_loss = torch::mse_loss(d_real, torch::ones_like(d_real)) +
                                    torch::mse_loss(d_fake, torch::zeros_like(d_fake));
       const torch::Tensor c_loss = torch::nn::functional::cross_entropy(net->classifier(y), label);
@@ -277,7 +281,7 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
       const torch::Tensor content = torch::l1_loss(net->encode_art_content(l_z), c_x);
       const torch::Tensor style = torch::l1_loss(net->encode_art_style(l_z).mean, s_y);
       const torch::Tensor kl = kl_to_standard_normal(code);
-      const torch::Tensor d_out = net->discriminator(l_z);
+      const torch::Tensor d_out = net->discriminator(noisy(l_z));
       const torch::Tensor adv = torch::mse_loss(d_out, torch::ones_like(d_out));
       const torch::Tensor cls = torch::nn::functional::cross_entropy(net->classifier(l_z), label);
       const torch::Tensor total = rec + 0.5 * content + 5.0 * style + options.kl_weight * kl + adv +
@@ -329,6 +333,8 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
         {"learning_rate", options.learning_rate},
         {"class_weight", options.class_weight},
         {"kl_weight", options.kl_weight},
+        {"instance_noise", options.instance_noise},
+        {"preserve_signal_init", options.preserve_signal_init},
         {"jitter_px", options.jitter_px},
         {"threads", options.threads}}},
       {"pca_explained", model.pca.explained},

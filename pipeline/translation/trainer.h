@@ -27,8 +27,14 @@ struct TrainOptions {
   double learning_rate = 5e-4;
   double class_weight = 0.1;  // 0 trains the "without class loss" ablation
   double kl_weight = 10.0;    // KL of the style code to N(0, I), the authors' weight
-  int classes = 0;            // k-means style classes; 0 = min(25, max(2, art samples / 5))
-  int synthetic_art = 0;      // synthetic exaggerations of training photos added to the art
+  // Std of the Gaussian instance noise added to every discriminator input (real and
+  // translated, whitened PCA units), annealed linearly to 0 over stage B. With a few dozen
+  // art sets the discriminator otherwise separates the domains at once and gives the
+  // generator no usable gradient.
+  double instance_noise = 0.0;
+  bool preserve_signal_init = true;  // MlpStack::preserve_signal_init; false = torch's default
+  int classes = 0;                   // k-means style classes; 0 = min(25, max(2, art samples / 5))
+  int synthetic_art = 0;             // synthetic exaggerations of training photos added to the art
   double synthetic_gain_min = 1.5, synthetic_gain_max = 2.5;
   double photo_holdout = 0.1;  // fraction of photos training never sees
   int art_holdout = 10;        // art samples training never sees

@@ -68,5 +68,17 @@ TEST(FrechetDistance, IsZeroForASetWithItselfAndGrowsWithAShift) {
   EXPECT_NEAR(frechet_distance(a, scaled), expected, 1e-6 * expected);
 }
 
+TEST(FrechetDistance, ShrinkageHelpsWhenSamplesAreFewerThanDimensions) {
+  // Isotropic truth: few samples need strong shrinkage; many anisotropic ones need almost none.
+  EXPECT_GT(ledoit_wolf_intensity(gaussian(10, 32, 5)), 0.5);
+  Eigen::MatrixXd anisotropic = gaussian(2000, 8, 6);
+  anisotropic.col(0) *= 10.0;
+  EXPECT_LT(ledoit_wolf_intensity(anisotropic), 0.05);
+  // Two 10-sample draws of the same distribution: shrinkage brings them much closer.
+  const Eigen::MatrixXd a = gaussian(10, 32, 7), b = gaussian(10, 32, 8);
+  EXPECT_LT(frechet_distance(a, b, true), 0.5 * frechet_distance(a, b));
+  EXPECT_NEAR(frechet_distance(a, a, true), 0.0, 1e-6);
+}
+
 }  // namespace
 }  // namespace p3d::translation
