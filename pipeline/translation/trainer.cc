@@ -340,6 +340,7 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
       {"pca_explained", model.pca.explained},
       {"classes", classes},
       {"class_sizes", class_sizes},
+      // No wall-clock time here: the same seed must give byte-identical files.
       {"final_losses",
        {{"stage_a_reconstruction", last_a.reconstruction},
         {"stage_b_reconstruction", last_b.reconstruction},
@@ -348,7 +349,6 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
         {"stage_b_kl", last_b.kl},
         {"stage_b_adversarial", last_b.adversarial},
         {"stage_b_class", last_b.classification}}},
-      {"train_seconds", result.seconds},
   };
   fs::create_directories(out_dir);
   write_model_geometry(out_dir / kModelJson, model);

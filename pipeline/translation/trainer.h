@@ -21,17 +21,22 @@ struct TrainData {
 
 struct TrainOptions {
   uint64_t seed = 1;
-  int epochs_a = 30;   // stage A: photo auto-encoder
-  int epochs_b = 100;  // stage B: 9/16 at the full rate, then linear decay to 0 (450 + 350)
+  // Stage A: photo auto-encoder (its L1 is ~1e-4 after 10). Stage B: 9/16 at the full rate,
+  // then linear decay to 0 (the authors' 450 + 350 shape). 150 B epochs scored worse than 60
+  // (models/translation/README.md).
+  int epochs_a = 10;
+  int epochs_b = 60;
   int batch = 32;
   double learning_rate = 5e-4;
   double class_weight = 0.1;  // 0 trains the "without class loss" ablation
-  double kl_weight = 10.0;    // KL of the style code to N(0, I), the authors' weight
+  // KL of the style code to N(0, I): the paper's 1. The authors' 10 collapses the code to the
+  // prior (KL ~0.03 a dimension), so the output ignores the style.
+  double kl_weight = 1.0;
   // Std of the Gaussian instance noise added to every discriminator input (real and
   // translated, whitened PCA units), annealed linearly to 0 over stage B. With a few dozen
   // art sets the discriminator otherwise separates the domains at once and gives the
   // generator no usable gradient.
-  double instance_noise = 0.0;
+  double instance_noise = 3.0;
   bool preserve_signal_init = true;  // MlpStack::preserve_signal_init; false = torch's default
   int classes = 0;                   // k-means style classes; 0 = min(25, max(2, art samples / 5))
   int synthetic_art = 0;             // synthetic exaggerations of training photos added to the art

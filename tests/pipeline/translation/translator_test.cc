@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <random>
 
 #include "pipeline/translation/model_files.h"
@@ -28,6 +29,11 @@ Landmarks face_in_image(std::mt19937_64& rng, double exaggeration = 1.0) {
     }
   }
   return face;
+}
+
+std::string read_bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
 double bbox_side(const Landmarks& points) {
@@ -139,6 +145,9 @@ TEST(Training, ShortRunReducesTheReconstructionLossAndIsReproducible) {
   train_translation_model(data, options, again, nullptr);
   const LandmarkTranslator second(again);
   EXPECT_EQ(second.translate(data.photos[0].points, data.art[0].points), a);
+  for (const char* file : {kModelJson, kWeightsFile}) {
+    EXPECT_EQ(read_bytes(out / file), read_bytes(again / file)) << file << " differs";
+  }
   fs::remove_all(out);
 }
 
