@@ -83,10 +83,10 @@ int run_eval_landmarks(Args& args) {
             << "  LW: the same with Ledoit-Wolf shrunk covariances\n"
             << "  offset: mean |l_z - l_x| (PCA units); follows: mean cosine of l_z - l_x with "
                "the linear offset\n\n";
-  std::printf("%-46s %8s %8s %8s %8s %7s %7s %5s\n", "method", "paper", "paper LW", "cross",
+  std::printf("%-50s %8s %8s %8s %8s %7s %7s %5s\n", "method", "paper", "paper LW", "cross",
               "cross LW", "offset", "follows", "sets");
   for (const translation::EvalRow& row : table.rows) {
-    std::printf("%-46s %8.3f %8.3f %8.3f %8.3f", row.method.c_str(), row.fid, row.fid_shrunk,
+    std::printf("%-50s %8.3f %8.3f %8.3f %8.3f", row.method.c_str(), row.fid, row.fid_shrunk,
                 row.fid_cross, row.fid_cross_shrunk);
     if (row.translates) {
       std::printf(" %7.3f %7.3f %5zu\n", row.offset, row.follows, row.samples);

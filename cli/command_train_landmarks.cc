@@ -30,8 +30,8 @@ void print_epoch(const translation::EpochReport& r) {
 
 int run_train_landmarks(Args& args) {
   args.parse({"photo-landmarks", "art-landmarks", "out", "seed", "epochs", "batch", "class-weight",
-              "kl-weight", "instance-noise", "classes", "synthetic-art", "art-holdout",
-              "photo-holdout", "jitter", "train-threads"},
+              "kl-weight", "instance-noise", "generator-ema", "classes", "synthetic-art",
+              "art-holdout", "photo-holdout", "jitter", "train-threads"},
              {"torch-init"});
   if (args.help()) {
     std::cout << "Flags (lists are comma-separated; defaults read ../shared/data/landmarks):\n"
@@ -43,6 +43,7 @@ int run_train_landmarks(Args& args) {
                  "  --batch N (32)  --class-weight W (0.1; 0 = ablation)  --classes K (auto)\n"
                  "  --kl-weight W           weight of the style-code KL term (1)\n"
                  "  --instance-noise S      discriminator input noise std, annealed to 0 (3)\n"
+                 "  --generator-ema D       decay of the saved weight average (0.99; 0 = last)\n"
                  "  --torch-init            torch's default init of the MLP stacks (ablation)\n"
                  "  --synthetic-art N       add N synthetic exaggerations of photos (0)\n"
                  "  --art-holdout N (10)  --photo-holdout F (0.1)  --jitter PX (4)\n"
@@ -64,6 +65,7 @@ int run_train_landmarks(Args& args) {
   options.class_weight = args.double_or("class-weight", options.class_weight, 0.0, 100.0);
   options.kl_weight = args.double_or("kl-weight", options.kl_weight, 0.0, 1000.0);
   options.instance_noise = args.double_or("instance-noise", options.instance_noise, 0.0, 100.0);
+  options.generator_ema = args.double_or("generator-ema", options.generator_ema, 0.0, 0.9999);
   options.preserve_signal_init = !args.has("torch-init");
   options.classes = args.int_or("classes", 0, 0, 1000);
   options.synthetic_art = args.int_or("synthetic-art", 0, 0, 1000000);

@@ -242,6 +242,8 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
   torch::optim::Adam adam_g = make_adam(net->art_parameters(), options.learning_rate);
   torch::optim::Adam adam_d = make_adam(net->discriminator->parameters(), options.learning_rate);
   torch::optim::Adam adam_c = make_adam(net->classifier->parameters(), options.learning_rate);
+  std::vector<torch::Tensor> average;
+  for (const torch::Tensor& p : net->art_parameters()) average.push_back(p.detach().clone());
   std::uniform_int_distribution<size_t> pick_art(0, art_frame.size() - 1);
   std::vector<int64_t> labels;
   for (int epoch = 0; epoch < options.epochs_b; ++epoch) {
@@ -289,6 +291,13 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
       adam_g.zero_grad();
       total.backward();
       adam_g.step();
+      {
+        torch::NoGradGuard no_grad;
+        const std::vector<torch::Tensor> current = net->art_parameters();
+        for (size_t i = 0; i < average.size(); ++i) {
+          average[i].mul_(options.generator_ema).add_(current[i], 1.0 - options.generator_ema);
+        }
+      }
 
       report.reconstruction += rec.item<double>();
       report.content += content.item<double>();
@@ -308,6 +317,11 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
     report.seconds = elapsed();
     result.epochs.push_back(report);
     if (progress) progress(report);
+  }
+  {
+    torch::NoGradGuard no_grad;
+    const std::vector<torch::Tensor> current = net->art_parameters();
+    for (size_t i = 0; i < average.size(); ++i) current[i].copy_(average[i]);
   }
   result.seconds = elapsed();
 
@@ -335,6 +349,7 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
         {"kl_weight", options.kl_weight},
         {"instance_noise", options.instance_noise},
         {"preserve_signal_init", options.preserve_signal_init},
+        {"generator_ema", options.generator_ema},
         {"jitter_px", options.jitter_px},
         {"threads", options.threads}}},
       {"pca_explained", model.pca.explained},

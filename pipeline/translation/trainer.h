@@ -37,6 +37,10 @@ struct TrainOptions {
   // art sets the discriminator otherwise separates the domains at once and gives the
   // generator no usable gradient.
   double instance_noise = 3.0;
+  // Decay of the exponential moving average of the art branch's weights over stage-B steps;
+  // the average is what gets saved (0 = the last step's weights). A GAN's last step can be an
+  // unlucky snapshot: one run's reconstruction loss jumped 50-fold in its final epoch.
+  double generator_ema = 0.99;
   bool preserve_signal_init = true;  // MlpStack::preserve_signal_init; false = torch's default
   int classes = 0;                   // k-means style classes; 0 = min(25, max(2, art samples / 5))
   int synthetic_art = 0;             // synthetic exaggerations of training photos added to the art
