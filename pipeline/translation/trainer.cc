@@ -195,7 +195,7 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
     ++class_sizes[model.classes.nearest(art_coefficients.row(i).transpose())];
   }
 
-  TranslationNet net(classes);
+  TranslationNet net(classes, options.preserve_signal_init);
   const Augmenter augmenter(model, options.jitter_px);
   TrainResult result;
   result.classes = classes;
@@ -242,6 +242,8 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
   torch::optim::Adam adam_g = make_adam(net->art_parameters(), options.learning_rate);
   torch::optim::Adam adam_d = make_adam(net->discriminator->parameters(), options.learning_rate);
   torch::optim::Adam adam_c = make_adam(net->classifier->parameters(), options.learning_rate);
+  std::vector<torch::Tensor> average;
+  for (const torch::Tensor& p : net->art_parameters()) average.push_back(p.detach().clone());
   std::uniform_int_distribution<size_t> pick_art(0, art_frame.size() - 1);
   std::vector<int64_t> labels;
   for (int epoch = 0; epoch < options.epochs_b; ++epoch) {
@@ -262,8 +264,12 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
           code.mean + torch::randn_like(code.mean) * (0.5 * code.log_var).exp();
       const torch::Tensor l_z = net->decode_art(c_x, s_y);
 
-      const torch::Tensor d_real = net->discriminator(y);
-      const torch::Tensor d_fake = net->discriminator(l_z.detach());
+      const double sigma = options.instance_noise * (1.0 - double(epoch) / options.epochs_b);
+      const auto noisy = [sigma](const torch::Tensor& t) {
+        return sigma > 0 ? t + sigma * torch::randn_like(t) : t;
+      };
+      const torch::Tensor d_real = net->discriminator(noisy(y));
+      const torch::Tensor d_fake = net->discriminator(noisy(l_z.detach()));
       const torch::Tensor d_loss = torch::mse_loss(d_real, torch::ones_like(d_real)) +
                                    torch::mse_loss(d_fake, torch::zeros_like(d_fake));
       const torch::Tensor c_loss = torch::nn::functional::cross_entropy(net->classifier(y), label);
@@ -277,7 +283,7 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
       const torch::Tensor content = torch::l1_loss(net->encode_art_content(l_z), c_x);
       const torch::Tensor style = torch::l1_loss(net->encode_art_style(l_z).mean, s_y);
       const torch::Tensor kl = kl_to_standard_normal(code);
-      const torch::Tensor d_out = net->discriminator(l_z);
+      const torch::Tensor d_out = net->discriminator(noisy(l_z));
       const torch::Tensor adv = torch::mse_loss(d_out, torch::ones_like(d_out));
       const torch::Tensor cls = torch::nn::functional::cross_entropy(net->classifier(l_z), label);
       const torch::Tensor total = rec + 0.5 * content + 5.0 * style + options.kl_weight * kl + adv +
@@ -285,6 +291,13 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
       adam_g.zero_grad();
       total.backward();
       adam_g.step();
+      {
+        torch::NoGradGuard no_grad;
+        const std::vector<torch::Tensor> current = net->art_parameters();
+        for (size_t i = 0; i < average.size(); ++i) {
+          average[i].mul_(options.generator_ema).add_(current[i], 1.0 - options.generator_ema);
+        }
+      }
 
       report.reconstruction += rec.item<double>();
       report.content += content.item<double>();
@@ -304,6 +317,11 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
     report.seconds = elapsed();
     result.epochs.push_back(report);
     if (progress) progress(report);
+  }
+  {
+    torch::NoGradGuard no_grad;
+    const std::vector<torch::Tensor> current = net->art_parameters();
+    for (size_t i = 0; i < average.size(); ++i) current[i].copy_(average[i]);
   }
   result.seconds = elapsed();
 
@@ -329,11 +347,15 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
         {"learning_rate", options.learning_rate},
         {"class_weight", options.class_weight},
         {"kl_weight", options.kl_weight},
+        {"instance_noise", options.instance_noise},
+        {"preserve_signal_init", options.preserve_signal_init},
+        {"generator_ema", options.generator_ema},
         {"jitter_px", options.jitter_px},
         {"threads", options.threads}}},
       {"pca_explained", model.pca.explained},
       {"classes", classes},
       {"class_sizes", class_sizes},
+      // No wall-clock time here: the same seed must give byte-identical files.
       {"final_losses",
        {{"stage_a_reconstruction", last_a.reconstruction},
         {"stage_b_reconstruction", last_b.reconstruction},
@@ -342,7 +364,6 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
         {"stage_b_kl", last_b.kl},
         {"stage_b_adversarial", last_b.adversarial},
         {"stage_b_class", last_b.classification}}},
-      {"train_seconds", result.seconds},
   };
   fs::create_directories(out_dir);
   write_model_geometry(out_dir / kModelJson, model);
