@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -39,6 +40,15 @@ struct ChildRun {
   double peak_rss_mib = 0;
 };
 
+// The job running now, so that a bench stopped by SIGINT or SIGTERM does not leave it behind.
+volatile sig_atomic_t running_child = 0;
+
+void stop_child_and_exit(int signal_number) {
+  if (running_child > 0) kill(running_child, SIGTERM);
+  std::signal(signal_number, SIG_DFL);
+  std::raise(signal_number);
+}
+
 // Runs argv with stdout and stderr written to `log`.
 ChildRun run_child(const std::vector<std::string>& argv, const fs::path& log) {
   posix_spawn_file_actions_t actions;
@@ -53,10 +63,12 @@ ChildRun run_child(const std::vector<std::string>& argv, const fs::path& log) {
   const int spawned = posix_spawn(&pid, raw[0], &actions, nullptr, raw.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
   if (spawned != 0) throw Error(ErrorCode::kInternal, "bench: cannot start " + argv[0]);
+  running_child = pid;
   int status = 0;
   rusage usage{};
   while (wait4(pid, &status, 0, &usage) < 0 && errno == EINTR) {
   }
+  running_child = 0;
   ChildRun run;
   run.wall_seconds = core::seconds_since(start);
   run.peak_rss_mib = static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB
@@ -123,6 +135,8 @@ int run_bench(Args& args) {
   const fs::path out = args.value_or("out", "bench-out");
   const fs::path self = fs::read_symlink("/proc/self/exe");
 
+  std::signal(SIGINT, stop_child_and_exit);
+  std::signal(SIGTERM, stop_child_and_exit);
   json runs = json::array();
   std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %8s %9s %7s %7s\n", "preset", "pair", "iters",
               "view", "geom_s", "tex_s", "export_s", "score_s", "total_s", "s/iter", "peak_MiB",

@@ -1,14 +1,24 @@
 // `portrait3d bench` end to end: it runs real `stylize` jobs as child processes (tiny sizes
 // here) and reports their stage times and peak memory; the jobs' artifacts are checked too.
 
-#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
 
+#include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
 
 #include "tests/support/run_process.h"
+
+extern char** environ;
 
 namespace {
 
@@ -64,6 +74,57 @@ TEST(BenchCommand, RunsJobsAndReportsTheirStagesAndMemory) {
     EXPECT_GT(scores.at(key).at("style_distance").get<double>(), 0.0) << key;
   }
   EXPECT_GT(r.at("stage_seconds").at("scoring").get<double>(), 0.0);
+  fs::remove_all(out);
+}
+
+// Processes whose arguments include `word` and `path` (read from /proc).
+std::vector<int> processes_with(const std::string& word, const std::string& path) {
+  std::vector<int> found;
+  for (const fs::directory_entry& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream in(e.path() / "cmdline");
+    std::vector<std::string> args;
+    for (std::string arg; std::getline(in, arg, '\0');) args.push_back(arg);
+    const auto has = [&](const std::string& a) {
+      return std::find(args.begin(), args.end(), a) != args.end();
+    };
+    if (has(word) && has(path)) found.push_back(std::stoi(name));
+  }
+  return found;
+}
+
+TEST(BenchCommand, StoppingTheBenchStopsItsJob) {
+  const fs::path content = kPhotos / "grace_hopper.jpg", style = kPhotos / "astronaut.png";
+  if (!fs::exists(content) || !fs::exists(style)) GTEST_SKIP() << "run deploy/test.sh first";
+  const fs::path out = fs::temp_directory_path() / "p3d_bench_stop_test";
+  fs::remove_all(out);
+  const fs::path dir = out / "fast" / "grace_hopper__astronaut";
+  const std::string binary = std::string(P3D_BINARY_DIR) + "/portrait3d";
+  const std::vector<std::string> argv = {
+      binary,         "bench",     "--presets", "fast",
+      "--iterations", "500",       "--pair",    content.string() + ":" + style.string(),
+      "--out",        out.string()};
+  std::vector<char*> raw;
+  for (const std::string& a : argv) raw.push_back(const_cast<char*>(a.c_str()));
+  raw.push_back(nullptr);
+  pid_t bench = 0;
+  ASSERT_EQ(posix_spawn(&bench, binary.c_str(), nullptr, nullptr, raw.data(), environ), 0);
+  // Once the job has reported progress it is surely running.
+  for (int i = 0; i < 600 && !(fs::exists(dir / "log.txt") && fs::file_size(dir / "log.txt") > 0);
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_FALSE(processes_with("stylize", (dir / "job").string()).empty());
+  kill(bench, SIGTERM);
+  int status = 0;
+  ASSERT_EQ(waitpid(bench, &status, 0), bench);
+  EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM);
+  // The job got SIGTERM too: gone within a few seconds, not after its 500 iterations.
+  for (int i = 0; i < 50 && !processes_with("stylize", (dir / "job").string()).empty(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_TRUE(processes_with("stylize", (dir / "job").string()).empty());
   fs::remove_all(out);
 }
 
