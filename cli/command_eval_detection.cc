@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -111,16 +110,8 @@ void caricature_error(const face::FaceAnalyzer& analyzer, const fs::path& dir) {
       }
       const double nme = face::normalised_mean_error(o.landmarks, truth);
       // The jaw (0-16) lies on a silhouette the detectors see least well: split it out.
-      const double ocular = std::hypot(truth[45][0] - truth[36][0], truth[45][1] - truth[36][1]);
-      for (int i = 0; i < 68; ++i) {
-        const double e =
-            std::hypot(o.landmarks[i][0] - truth[i][0], o.landmarks[i][1] - truth[i][1]) / ocular;
-        if (i <= 16) {
-          jaw[m.name] += e / 17;
-        } else {
-          inner[m.name] += e / 51;
-        }
-      }
+      jaw[m.name] += face::normalised_mean_error(o.landmarks, truth, 0, 17);
+      inner[m.name] += face::normalised_mean_error(o.landmarks, truth, 17, 68);
       sum[m.name] += nme;
       ++found[m.name];
       all[m.name].push_back(nme);

@@ -595,18 +595,22 @@ FaceResult FaceAnalyzer::analyze(const cv::Mat& bgr, const FaceOptions& options)
   return result;
 }
 
-double normalised_mean_error(const Landmarks68& points, const Landmarks68& reference) {
+double normalised_mean_error(const Landmarks68& points, const Landmarks68& reference, int first,
+                             int last) {
   if (points.size() != 68 || reference.size() != 68) {
     throw Error(ErrorCode::kInvalidArgument, "normalised mean error needs two sets of 68 points");
+  }
+  if (first < 0 || first >= last || last > 68) {
+    throw Error(ErrorCode::kInvalidArgument, "normalised mean error: bad point range");
   }
   const double ocular =
       std::hypot(reference[45][0] - reference[36][0], reference[45][1] - reference[36][1]);
   if (!(ocular > 0)) throw Error(ErrorCode::kInvalidArgument, "reference eye corners coincide");
   double sum = 0.0;
-  for (int i = 0; i < 68; ++i) {
+  for (int i = first; i < last; ++i) {
     sum += std::hypot(points[i][0] - reference[i][0], points[i][1] - reference[i][1]);
   }
-  return sum / 68 / ocular;
+  return sum / (last - first) / ocular;
 }
 
 Landmarks68 read_landmarks_txt(const std::string& path) {

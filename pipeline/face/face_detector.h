@@ -126,9 +126,11 @@ class FaceAnalyzer {
 // Throws p3d::Error(kInvalidArgument) for another image type, kAssetMissing without the model.
 std::vector<float> identity_descriptor(const cv::Mat& face);
 
-// Normalised mean error: mean point distance / distance of the outer eye corners (36, 45) of
-// the reference. Throws p3d::Error(kInvalidArgument) unless both have 68 points.
-double normalised_mean_error(const Landmarks68& points, const Landmarks68& reference);
+// Normalised mean error: mean distance of the points [first, last) / distance of the outer eye
+// corners (36, 45) of the reference. Throws p3d::Error(kInvalidArgument) unless both have 68
+// points and 0 <= first < last <= 68.
+double normalised_mean_error(const Landmarks68& points, const Landmarks68& reference, int first = 0,
+                             int last = 68);
 
 // Reads 68 lines "x y". Throws p3d::Error(kInvalidArgument) naming the file.
 Landmarks68 read_landmarks_txt(const std::string& path);

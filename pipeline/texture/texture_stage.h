@@ -34,8 +34,8 @@ struct TextureStageOptions {
   // "" = the default: $PORTRAIT3D_VGG16 (path of torchvision's vgg16-397923af.pth) when set,
   // else "centernet". Also "vgg16:PATH", "vgg16-random", "facemesh", "blazeface"; a suffix
   // "+softmax" adds the softmax transform of Wang et al. 2021. centernet is the default by
-  // `portrait3d eval` on 5 dev pairs (fast preset, 60 iterations): faceres identity cosine
-  // 0.69 against 0.26 (facemesh), 0.10 (centernet+softmax), 0.09 (facemesh+softmax), style
+  // `portrait3d eval` on 5 dev pairs (fast preset, 60 iterations, RMSprop then): faceres identity
+  // cosine 0.69 against 0.26 (facemesh), 0.10 (centernet+softmax), 0.09 (facemesh+softmax), style
   // top-1 tied at 0.2 (README, "Presets, speed and quality").
   std::string feature_net;
 

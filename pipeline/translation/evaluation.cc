@@ -48,13 +48,19 @@ int covariance_rank(const Eigen::MatrixXd& samples) {
 // The held-out data in the reference model's PCA space, with the two cross-fitting halves.
 class Protocol {
  public:
+  // `linear` gives each pair's offset direction, l_z - l_x, that rows are compared with.
   Protocol(const ModelGeometry& model, std::vector<Landmarks> content, std::vector<Landmarks> style,
-           std::vector<int> half)
+           std::vector<int> half, const Translate& linear)
       : model_(model),
         content_(std::move(content)),
         style_(std::move(style)),
         half_(std::move(half)) {
     for (const Landmarks& x : content_) content_rows_.push_back(encode(x));
+    for (size_t i = 0; i < content_.size(); ++i) {
+      for (const Landmarks& y : style_) {
+        linear_offsets_.push_back(encode(linear(content_[i], y)) - content_rows_[i]);
+      }
+    }
     std::vector<Eigen::VectorXd> all, by_half[2];
     for (size_t j = 0; j < style_.size(); ++j) {
       all.push_back(encode(style_[j]));
@@ -70,15 +76,15 @@ class Protocol {
   const Eigen::MatrixXd& reference() const { return reference_; }
   size_t half_size() const { return size_t(half_reference_[0].rows()); }
 
-  // Every held-out photo with every held-out style; `linear` gives the offset direction.
-  EvalRow row(const std::string& name, const Translate& translate, const Translate& linear) const {
+  // Every held-out photo with every held-out style.
+  EvalRow row(const std::string& name, const Translate& translate) const {
     std::vector<Eigen::VectorXd> all, by_half[2];
     EvalRow row{name};
     for (size_t i = 0; i < content_.size(); ++i) {
       for (size_t j = 0; j < style_.size(); ++j) {
         const Eigen::VectorXd z = encode(translate(content_[i], style_[j]));
         const Eigen::VectorXd offset = z - content_rows_[i];
-        const Eigen::VectorXd reference = encode(linear(content_[i], style_[j])) - content_rows_[i];
+        const Eigen::VectorXd& reference = linear_offsets_[i * style_.size() + j];
         row.offset += offset.norm();
         const double norms = offset.norm() * reference.norm();
         if (norms > 0) row.follows += offset.dot(reference) / norms;
@@ -122,6 +128,7 @@ class Protocol {
   std::vector<Landmarks> content_, style_;
   std::vector<int> half_;
   std::vector<Eigen::VectorXd> content_rows_;
+  std::vector<Eigen::VectorXd> linear_offsets_;  // [content * styles + style]
   Eigen::MatrixXd reference_, half_reference_[2];
 };
 
@@ -165,7 +172,11 @@ EvalTable evaluate_translation(const std::vector<EvalModel>& models,
     }
   }
 
-  const Protocol protocol(reference, content, style, half);
+  const LandmarkTranslator first(models[0].dir);
+  const Translate linear = [&first](const Landmarks& x, const Landmarks& y) {
+    return first.translate_linear(x, y);
+  };
+  const Protocol protocol(reference, content, style, half, linear);
   EvalTable table;
   table.photos = content.size();
   table.art = style.size();
@@ -173,28 +184,20 @@ EvalTable evaluate_translation(const std::vector<EvalModel>& models,
   table.half = protocol.half_size();
   table.reference_rank = covariance_rank(protocol.reference());
   table.pca_explained = reference.pca.explained;
-  const LandmarkTranslator first(models[0].dir);
-  const Translate linear = [&first](const Landmarks& x, const Landmarks& y) {
-    return first.translate_linear(x, y);
-  };
   if (train_art.size() >= 2) {
     table.rows.push_back(protocol.real_art_row("real training art (reference)", train_art));
   }
-  table.rows.push_back(protocol.row(
-      "copy the style (l_z = l_y)", [](const Landmarks&, const Landmarks& y) { return y; },
-      linear));
-  table.rows.push_back(protocol.row(
-      "no translation (l_z = l_x)", [](const Landmarks& x, const Landmarks&) { return x; },
-      linear));
-  table.rows.push_back(protocol.row("linear (l_x + aligned l_y - mean face)", linear, linear));
+  table.rows.push_back(protocol.row("copy the style (l_z = l_y)",
+                                    [](const Landmarks&, const Landmarks& y) { return y; }));
+  table.rows.push_back(protocol.row("no translation (l_z = l_x)",
+                                    [](const Landmarks& x, const Landmarks&) { return x; }));
+  table.rows.push_back(protocol.row("linear (l_x + aligned l_y - mean face)", linear));
   for (const EvalModel& m : models) {
     const LandmarkTranslator translator(m.dir);
-    table.rows.push_back(protocol.row(
-        m.name,
-        [&translator](const Landmarks& x, const Landmarks& y) {
+    table.rows.push_back(
+        protocol.row(m.name, [&translator](const Landmarks& x, const Landmarks& y) {
           return translator.translate(x, y);
-        },
-        linear));
+        }));
   }
   return table;
 }

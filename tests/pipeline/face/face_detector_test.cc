@@ -193,6 +193,10 @@ TEST(FaceDetector, NormalisedMeanErrorAndLandmarkFiles) {
   Landmarks68 b = a;
   for (auto& p : b) p[1] += 1.0;  // every point 1 px off, eye distance 10 px
   EXPECT_NEAR(normalised_mean_error(b, a), 0.1, 1e-12);
+  b[3] = {a[3][0] + 5.0, a[3][1]};  // one jaw point 5 px off: the jaw's mean moves, the rest not
+  EXPECT_NEAR(normalised_mean_error(b, a, 0, 17), (16 * 1.0 + 5.0) / 17 / 10, 1e-12);
+  EXPECT_NEAR(normalised_mean_error(b, a, 17, 68), 0.1, 1e-12);
+  EXPECT_THROW(normalised_mean_error(b, a, 17, 17), Error);
 
   const fs::path file = fs::temp_directory_path() / "p3d_face_test_landmarks.txt";
   {
