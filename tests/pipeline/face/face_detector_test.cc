@@ -223,10 +223,8 @@ TEST(FaceDetector, CanonicalMeshIsConsistent) {
   }
 }
 
-// On the research caricatures when present: a face on every one, and the mean error stays at
-// what was measured (9.6%; the 8% target is not met yet, see eval-detection).
 // The research copy of the astronaut photo makes dlib's HOG fire on the mission patch on her
-// chest, a larger box than her face; BlazeFace does not confirm it, so her face is used.
+// chest, a larger box than her face; the default path asks BlazeFace first, which finds her face.
 TEST(FaceDetector, FaceLikePrintIsNotTakenForTheFace) {
   const fs::path image = fs::path(P3D_SOURCE_DIR) / ".." / "shared" / "data" / "images" /
                          "content" / "astronaut_eileen_collins.jpg";
@@ -244,6 +242,8 @@ TEST(FaceDetector, FaceLikePrintIsNotTakenForTheFace) {
   EXPECT_LT(mean_y(result.face.landmarks68, 36, 47), 160.0);     // her eyes
 }
 
+// On the research caricatures when present: a face on every one, and the mean error stays at
+// what was measured (9.56%; the 8% target is not met, see eval-detection).
 TEST(FaceDetector, CaricatureErrorDoesNotRegress) {
   const fs::path dir =
       fs::path(P3D_SOURCE_DIR) / ".." / "shared" / "data" / "landmarks" / "caricature";

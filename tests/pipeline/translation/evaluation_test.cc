@@ -5,35 +5,19 @@
 #include <random>
 
 #include "pipeline/translation/trainer.h"
+#include "tests/pipeline/translation/synthetic_faces.h"
 
 namespace p3d::translation {
 namespace {
 
 namespace fs = std::filesystem;
 
-// A random face: a fixed template, scaled about its centre, with per-point noise.
-Landmarks random_face(std::mt19937_64& rng, double exaggeration) {
-  std::normal_distribution<double> noise(0.0, 3.0);
-  Landmarks face(kLandmarkCount);
-  for (int i = 0; i < kLandmarkCount; ++i) {
-    const double angle = 6.283185307179586 * i / kLandmarkCount;
-    // Eyes (36-47) above the mouth (48-59) so the three-point alignment is well posed.
-    double x = 80 * std::cos(angle), y = 90 * std::sin(angle);
-    if (i >= 36 && i < 42) x = -40 + 10 * std::cos(angle * 6), y = -30;
-    if (i >= 42 && i < 48) x = 40 + 10 * std::cos(angle * 6), y = -30;
-    if (i >= 48) x = 25 * std::cos(angle * 3), y = 50 + 5 * std::sin(angle * 3);
-    face[i] = {256 + exaggeration * x + noise(rng), 256 + exaggeration * y + noise(rng)};
-  }
-  return face;
-}
-
 TEST(Evaluation, RowsMeasureWhatTheyName) {
   std::mt19937_64 rng(11);
   TrainData data;
-  for (int i = 0; i < 40; ++i)
-    data.photos.push_back({"p" + std::to_string(i), random_face(rng, 1)});
+  for (int i = 0; i < 40; ++i) data.photos.push_back({"p" + std::to_string(i), face_in_image(rng)});
   for (int i = 0; i < 12; ++i) {
-    data.art.push_back({"a" + std::to_string(i), random_face(rng, 1.3 + 0.05 * i)});
+    data.art.push_back({"a" + std::to_string(i), face_in_image(rng, 1.3 + 0.05 * i)});
   }
   TrainOptions options;
   options.epochs_a = 1;

@@ -7,13 +7,13 @@
 
 #include "pipeline/translation/model_files.h"
 #include "proto/error.h"
+#include "tests/pipeline/translation/synthetic_faces.h"
 
 namespace p3d::translation {
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kModelDir = fs::path(P3D_SOURCE_DIR) / "models" / "translation";
 const fs::path kShared = fs::path(P3D_SOURCE_DIR) / ".." / "shared" / "data" / "landmarks";
 
 // A face-like set: the committed mean face under a random affine map plus noise.

@@ -8,28 +8,14 @@
 #include "pipeline/translation/model_files.h"
 #include "pipeline/translation/trainer.h"
 #include "proto/error.h"
+#include "tests/pipeline/translation/synthetic_faces.h"
 
 namespace p3d::translation {
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kModelDir = fs::path(P3D_SOURCE_DIR) / "models" / "translation";
 const fs::path kShared = fs::path(P3D_SOURCE_DIR) / ".." / "shared" / "data" / "landmarks";
-
-// The committed mean face moved into some image: scaled, shifted, slightly perturbed.
-Landmarks face_in_image(std::mt19937_64& rng, double exaggeration = 1.0) {
-  const ModelGeometry model = read_model_geometry(kModelDir / kModelJson);
-  std::normal_distribution<double> noise(0.0, 4.0);
-  Landmarks face(kLandmarkCount);
-  for (int i = 0; i < kLandmarkCount; ++i) {
-    for (int a = 0; a < 2; ++a) {
-      const double offset = model.mean_face[i][a] - 256.0;
-      face[i][a] = 300.0 + 0.8 * (exaggeration * offset + noise(rng));
-    }
-  }
-  return face;
-}
 
 std::string read_bytes(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

@@ -1,0 +1,30 @@
+#pragma once
+// Test support for the translation tests: landmark sets made from the committed mean face.
+
+#include <filesystem>
+#include <random>
+
+#include "pipeline/translation/landmark_data.h"
+#include "pipeline/translation/model_files.h"
+
+namespace p3d::translation {
+
+inline const std::filesystem::path kModelDir =
+    std::filesystem::path(P3D_SOURCE_DIR) / "models" / "translation";
+
+// The committed mean face moved into some image: scaled, shifted, slightly perturbed;
+// `exaggeration` scales its offsets from the face centre (above 1: a caricature).
+inline Landmarks face_in_image(std::mt19937_64& rng, double exaggeration = 1.0) {
+  const ModelGeometry model = read_model_geometry(kModelDir / kModelJson);
+  std::normal_distribution<double> noise(0.0, 4.0);
+  Landmarks face(kLandmarkCount);
+  for (int i = 0; i < kLandmarkCount; ++i) {
+    for (int a = 0; a < 2; ++a) {
+      const double offset = model.mean_face[i][a] - 256.0;
+      face[i][a] = 300.0 + 0.8 * (exaggeration * offset + noise(rng));
+    }
+  }
+  return face;
+}
+
+}  // namespace p3d::translation
