@@ -2,8 +2,6 @@
 
 #include <gtest/gtest.h>
 
-#include <random>
-
 #include "pipeline/translation/trainer.h"
 #include "tests/pipeline/translation/synthetic_faces.h"
 
@@ -13,12 +11,7 @@ namespace {
 namespace fs = std::filesystem;
 
 TEST(Evaluation, RowsMeasureWhatTheyName) {
-  std::mt19937_64 rng(11);
-  TrainData data;
-  for (int i = 0; i < 40; ++i) data.photos.push_back({"p" + std::to_string(i), face_in_image(rng)});
-  for (int i = 0; i < 12; ++i) {
-    data.art.push_back({"a" + std::to_string(i), face_in_image(rng, 1.3 + 0.05 * i)});
-  }
+  const TrainData data = synthetic_train_data(11, 40, 12, 1.3, 0.05);
   TrainOptions options;
   options.epochs_a = 1;
   options.epochs_b = 1;

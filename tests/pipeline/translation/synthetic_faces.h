@@ -3,9 +3,11 @@
 
 #include <filesystem>
 #include <random>
+#include <string>
 
 #include "pipeline/translation/landmark_data.h"
 #include "pipeline/translation/model_files.h"
+#include "pipeline/translation/trainer.h"
 
 namespace p3d::translation {
 
@@ -25,6 +27,21 @@ inline Landmarks face_in_image(std::mt19937_64& rng, double exaggeration = 1.0) 
     }
   }
   return face;
+}
+
+// Training data of `photos` normal faces ("p0", ...) and `art` caricatures ("a0", ...), the
+// i-th exaggerated by first_exaggeration + i * step.
+inline TrainData synthetic_train_data(uint64_t seed, int photos, int art, double first_exaggeration,
+                                      double step) {
+  std::mt19937_64 rng(seed);
+  TrainData data;
+  for (int i = 0; i < photos; ++i)
+    data.photos.push_back({"p" + std::to_string(i), face_in_image(rng)});
+  for (int i = 0; i < art; ++i) {
+    data.art.push_back(
+        {"a" + std::to_string(i), face_in_image(rng, first_exaggeration + i * step)});
+  }
+  return data;
 }
 
 }  // namespace p3d::translation

@@ -98,12 +98,7 @@ TEST(LandmarkTranslator, RejectsBadInput) {
 }
 
 TEST(Training, ShortRunReducesTheReconstructionLossAndIsReproducible) {
-  std::mt19937_64 rng(5);
-  TrainData data;
-  for (int i = 0; i < 48; ++i) data.photos.push_back({"p" + std::to_string(i), face_in_image(rng)});
-  for (int i = 0; i < 8; ++i) {
-    data.art.push_back({"a" + std::to_string(i), face_in_image(rng, 1.5 + 0.1 * i)});
-  }
+  const TrainData data = synthetic_train_data(5, 48, 8, 1.5, 0.1);
   TrainOptions options;
   options.seed = 9;
   options.epochs_a = 8;
