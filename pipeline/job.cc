@@ -1,6 +1,7 @@
 #include "pipeline/job.h"
 
 #include <chrono>
+#include <memory>
 
 #include <spdlog/spdlog.h>
 
@@ -38,28 +39,32 @@ json face_json(const geometry::FaceFound& face, const cv::Mat& image) {
           {"faces_found", face.faces_found}};
 }
 
-// The scores `portrait3d eval` measures results by, for the result and, as the scale they are
-// read on, for the mesh with the photo's own texture. Scoring never fails a finished job: an
-// error is recorded instead.
-json result_scores(const cv::Mat& content, const cv::Mat& style,
-                   const geometry::GeometryResult& geo, const cv::Mat& stylized) {
-  json scores = {{"method", scoring::kDescriptorNote}};
-  try {
-    const std::vector<float> identity = scoring::content_identity(content, geo.content_mesh);
-    const std::vector<float> style_reference = scoring::artwork_style(style, geo.style.landmarks);
-    for (const auto& [key, texture] :
-         {std::pair{"result", &stylized}, {"photo_texture", &geo.texture}}) {
-      const ResultView frontal =
-          render_result_view(geo.mesh, *texture, "frontal", 0, 0, scoring::kScoreSize);
-      const scoring::Scores s = scoring::score(
-          scoring::describe_render(frontal.image, frontal.coverage), identity, style_reference);
-      scores[key] = {{"identity_cosine", s.identity_cosine}, {"style_distance", s.style_distance}};
-    }
-  } catch (const Error& e) {
-    spdlog::warn("scoring failed: {}", e.what());
-    scores["error"] = {{"code", error_code_name(e.code())}, {"message", e.what()}};
+// The scores `portrait3d eval` measures results by: a texture on the job's mesh, its frontal
+// render against the content photo's identity and the artwork's style. The references are
+// computed once per job.
+class ResultScorer {
+ public:
+  ResultScorer(const cv::Mat& content, const cv::Mat& style, const geometry::GeometryResult& geo)
+      : mesh_(geo.mesh),
+        identity_(scoring::content_identity(content, geo.content_mesh)),
+        style_(scoring::artwork_style(style, geo.style.landmarks)) {}
+
+  json score(const cv::Mat& texture) const {
+    const ResultView frontal =
+        render_result_view(mesh_, texture, "frontal", 0, 0, scoring::kScoreSize);
+    const scoring::Scores s = scoring::score(
+        scoring::describe_render(frontal.image, frontal.coverage), identity_, style_);
+    return {{"identity_cosine", s.identity_cosine}, {"style_distance", s.style_distance}};
   }
-  return scores;
+
+ private:
+  const render::Mesh& mesh_;
+  std::vector<float> identity_, style_;
+};
+
+json scoring_error(const Error& e) {
+  spdlog::warn("scoring failed: {}", e.what());
+  return {{"code", error_code_name(e.code())}, {"message", e.what()}};
 }
 
 }  // namespace
@@ -67,7 +72,7 @@ json result_scores(const cv::Mat& content, const cv::Mat& style,
 JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                        const ProgressFn& progress, const std::atomic<bool>& cancel) {
   const JobParams& params = input.params;
-  const texture::TextureStageOptions tex_options =
+  texture::TextureStageOptions tex_options =
       texture::job_texture_options(params, extras.feature_net);
   const auto report = [&](const std::string& stage, int step, int steps, double fraction) {
     if (progress) progress({stage, step, steps, fraction});
@@ -97,7 +102,35 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                       {"scale", params.geometry_scale}}}});
   check_canceled(cancel);
 
-  // Texture: multi-view STROTSS optimisation of the canonical texture.
+  // Scoring never fails a finished job: an error is recorded instead.
+  json scores = {{"method", scoring::kDescriptorNote}};
+  std::unique_ptr<ResultScorer> scorer;
+  start = std::chrono::steady_clock::now();
+  try {
+    scorer = std::make_unique<ResultScorer>(content, style, geo);
+  } catch (const Error& e) {
+    scores["error"] = scoring_error(e);
+  }
+  double scoring_seconds = seconds_since(start);
+
+  // Texture: multi-view STROTSS optimisation of the canonical texture, scored as it goes.
+  texture::TextureSnapshotFn snapshot;
+  if (scorer && extras.score_every > 0) {
+    tex_options.snapshot_every = extras.score_every;
+    scores["curve"] = json::array();
+    snapshot = [&](int iteration, const cv::Mat& texture) {
+      const auto t0 = std::chrono::steady_clock::now();
+      try {
+        json point = scorer->score(texture);
+        point["iteration"] = iteration;
+        scores["curve"].push_back(point);
+      } catch (const Error& e) {
+        scores["error"] = scoring_error(e);
+      }
+      scoring_seconds += seconds_since(t0);
+    };
+  }
+  const double scoring_before = scoring_seconds;
   start = std::chrono::steady_clock::now();
   const texture::TextureStageResult tex = texture::run_texture_stage(
       geo.mesh, geo.texture, style, geo.style.landmarks, tex_options,
@@ -105,8 +138,9 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
         report("texture", iteration, total,
                kGeometryEnd + (kTextureEnd - kGeometryEnd) * iteration / std::max(1, total));
       },
-      &cancel);
-  outcome.stage_seconds["texture"] = seconds_since(start);
+      &cancel, snapshot);
+  // The curve's scoring ran inside the texture stage; it is counted as scoring.
+  outcome.stage_seconds["texture"] = seconds_since(start) - (scoring_seconds - scoring_before);
   check_canceled(cancel);
 
   // Export: the model, its texture, rendered views and the records.
@@ -130,8 +164,15 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   }
   outcome.stage_seconds["export"] = seconds_since(start);
   start = std::chrono::steady_clock::now();
-  const json scores = result_scores(content, style, geo, tex.texture);
-  outcome.stage_seconds["scoring"] = seconds_since(start);
+  if (scorer) {
+    try {
+      scores["result"] = scorer->score(tex.texture);
+      scores["photo_texture"] = scorer->score(geo.texture);
+    } catch (const Error& e) {
+      scores["error"] = scoring_error(e);
+    }
+  }
+  outcome.stage_seconds["scoring"] = scoring_seconds + seconds_since(start);
 
   json result = {
       {"params", job_params_to_json(params)},
@@ -144,6 +185,8 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   };
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;
+  tex_json["detail_levels"] = tex.detail_levels;  // resolved
+  tex_json["texels_per_pixel"] = tex.texels_per_pixel;
   tex_json["seconds"] = {{"views", tex.view_seconds},
                          {"style_features", tex.style_seconds},
                          {"optimize", tex.optimize_seconds},

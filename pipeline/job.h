@@ -14,6 +14,9 @@ namespace p3d::pipeline {
 struct StylizeExtras {
   std::string feature_net;  // "" = the default network (see texture_stage.h)
   bool write_views = true;  // rendered views and the contact sheet
+  // Iterations between scores of the texture as it is optimised (result.json scores.curve,
+  // also at iteration 0 and after the last); 0 = none.
+  int score_every = 10;
 };
 
 // Runs every stage and writes into input.output_dir: model.glb, texture.png,

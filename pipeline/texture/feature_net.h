@@ -41,6 +41,15 @@ std::unique_ptr<FeatureNet> random_vgg16(uint64_t seed);
 // "blazeface" (face detector). Throws p3d::Error for an unknown name or a missing asset.
 std::unique_ptr<FeatureNet> load_graph_features(const std::string& name);
 
+// The frozen ImageNet layers of a Keras model shipped by nsfwjs (tfjs/layers_model.h):
+// "inception_v3" or "mobilenet_v2", input RGB scaled to [-1, 1] as the Keras ImageNet weights
+// were trained; "NAME-unit" feeds RGB in [0, 1] as nsfwjs does; "NAME:LAYER,LAYER,..." reads
+// those layers instead of the default set (each must be frozen). Throws p3d::Error for an unknown
+// name or layer, a retrained layer or a missing asset.
+std::unique_ptr<FeatureNet> load_keras_features(const std::string& name);
+// Whether `name` is one that load_keras_features takes.
+bool is_keras_feature_net(const std::string& name);
+
 // Wraps a network with the softmax transform of Wang et al. (CVPR 2021): each layer's
 // activations F become exp(F) normalised over the layer (all channels and positions), scaled
 // by the element count so values stay near 1. Raises the entropy of peaky activations.

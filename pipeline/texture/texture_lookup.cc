@@ -53,6 +53,24 @@ ViewSampler flat_view_sampler(const render::Mesh& mesh, int size) {
   return make_view_sampler(uv, buffers.coverage);
 }
 
+double texels_per_pixel(const ViewSampler& view, int64_t texture_size) {
+  using torch::indexing::Slice;
+  const torch::Tensor grid = view.grid[0];  // [H, W, 2], [-1, 1] spans the texture
+  const torch::Tensor inside = view.coverage[0][0] > 0.999f;
+  const torch::Tensor across = (grid.index({Slice(), Slice(1)}) - grid.index({Slice(), Slice(0, -1)}))
+                                   .norm(2, -1)
+                                   .index({inside.index({Slice(), Slice(1)}) &
+                                           inside.index({Slice(), Slice(0, -1)})});
+  const torch::Tensor down = (grid.index({Slice(1)}) - grid.index({Slice(0, -1)}))
+                                 .norm(2, -1)
+                                 .index({inside.index({Slice(1)}) & inside.index({Slice(0, -1)})});
+  const torch::Tensor steps = torch::cat({across, down});
+  if (steps.numel() == 0) {
+    throw Error(ErrorCode::kInvalidArgument, "texels_per_pixel: the view shows no mesh");
+  }
+  return steps.median().item<double>() * 0.5 * static_cast<double>(texture_size);
+}
+
 torch::Tensor render_view(const torch::Tensor& texture, const ViewSampler& view,
                           const torch::Tensor& background) {
   if (texture.dim() != 4 || texture.size(0) != 1 || texture.size(1) != 3) {

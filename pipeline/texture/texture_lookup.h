@@ -30,6 +30,11 @@ ViewSampler make_view_sampler(const cv::Mat& uv, const cv::Mat& coverage);
 // triangles cover, antialiased as the rasteriser covers views.
 ViewSampler flat_view_sampler(const render::Mesh& mesh, int size);
 
+// How many texels of a T x T texture one pixel of the view spans: the median over the fully
+// covered pixels of the lookup's step to the next pixel, across and down. 1 = the view resolves
+// every texel; 4 = a texel in 16 is sampled at full weight, the rest only through neighbours.
+double texels_per_pixel(const ViewSampler& view, int64_t texture_size);
+
 // texture: [1, 3, T, T] (any float range); background: [3] colour behind the mesh.
 // Returns [1, 3, H, W] = coverage * bilinear(texture, uv) + (1 - coverage) * background.
 torch::Tensor render_view(const torch::Tensor& texture, const ViewSampler& view,

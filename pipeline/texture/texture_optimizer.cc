@@ -57,7 +57,7 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
                                const std::vector<ViewSampler>& views, const StyleReference& style,
                                const FeatureNet& net, const OptimizerSettings& s,
                                const IterationFn& progress, const std::atomic<bool>* cancel,
-                               OptimizeTimings* timings) {
+                               OptimizeTimings* timings, const SnapshotFn& snapshot) {
   const int64_t size = content_texture.size(-1);
   if (content_texture.dim() != 4 || content_texture.size(1) != 3 ||
       content_texture.size(2) != size || s.pyramid_levels < 1 ||
@@ -67,7 +67,8 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
                     std::to_string(s.pyramid_levels - 1));
   }
   if (views.empty()) throw Error(ErrorCode::kInvalidArgument, "texture: no views to optimise");
-  if (s.iterations < 1 || s.samples < 2 || s.style_samples < 2 || s.resample_every < 1) {
+  if (s.iterations < 1 || s.samples < 2 || s.style_samples < 2 || s.resample_every < 1 ||
+      s.detail_levels < 0 || s.detail_levels >= s.pyramid_levels || s.snapshot_every < 0) {
     throw Error(ErrorCode::kInvalidArgument, "texture: bad optimiser settings");
   }
   std::mt19937_64 rng(s.seed);
@@ -95,8 +96,15 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
   }
 
   std::vector<torch::Tensor> levels = build_pyramid(content_texture.detach(), s.pyramid_levels);
-  for (torch::Tensor& l : levels) l.requires_grad_(true);
-  torch::optim::Adam optimizer(levels, torch::optim::AdamOptions(s.learning_rate));
+  const std::vector<torch::Tensor> optimized(levels.begin() + s.detail_levels, levels.end());
+  for (const torch::Tensor& l : optimized) l.requires_grad_(true);
+  torch::optim::Adam optimizer(optimized, torch::optim::AdamOptions(s.learning_rate));
+  const auto take_snapshot = [&](int iteration) {
+    if (!snapshot) return;
+    torch::NoGradGuard no_grad;
+    snapshot(iteration, reconstruct_pyramid(levels).clamp(0.0, 1.0));
+  };
+  if (s.snapshot_every > 0) take_snapshot(0);
 
   // The content views never change: their feature maps are kept while they fit the budget
   // (a third of an iteration's work), else recomputed.
@@ -158,6 +166,9 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
       timings->step += seconds_between(t4, Clock::now());
     }
     if (progress) progress(it + 1, s.iterations);
+    if (s.snapshot_every > 0 && ((it + 1) % s.snapshot_every == 0 || it + 1 == s.iterations)) {
+      take_snapshot(it + 1);
+    }
   }
   torch::NoGradGuard no_grad;
   return reconstruct_pyramid(levels).clamp(0.0, 1.0);

@@ -27,6 +27,11 @@ struct OptimizerSettings {
   int samples = 1024;           // output locations per iteration
   int style_samples = 5000;     // style hypercolumns, drawn once
   int resample_every = 10;      // iterations between redraws of the output locations
+  // The finest `detail_levels` pyramid levels are not optimised: they keep the content
+  // texture's detail. Levels finer than the views resolve get only weak, noisy gradients, and
+  // Adam moves every value a full step whatever its gradient's size: per-texel colour grain.
+  int detail_levels = 0;
+  int snapshot_every = 0;       // iterations between snapshots (0 = none)
   double content_weight = 1.0;  // cw of the STROTSS total
   double style_weight = 1.0;
   uint64_t seed = 0;
@@ -40,6 +45,9 @@ struct StyleReference {
 
 // Called once per iteration with (iteration done, total).
 using IterationFn = std::function<void(int, int)>;
+// Called with the texture ([1, 3, T, T] RGB, clamped to [0, 1], no gradient) before the first
+// iteration (0), after every `snapshot_every` iterations and after the last.
+using SnapshotFn = std::function<void(int iteration, const torch::Tensor& texture)>;
 
 // Laplacian pyramid of `image` ([1, 3, T, T]): levels[0] finest detail ... levels.back() the
 // coarsest image; reconstruct_pyramid(build_pyramid(x)) == x.
@@ -53,6 +61,7 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
                                const std::vector<ViewSampler>& views, const StyleReference& style,
                                const FeatureNet& net, const OptimizerSettings& settings,
                                const IterationFn& progress, const std::atomic<bool>* cancel,
-                               OptimizeTimings* timings = nullptr);
+                               OptimizeTimings* timings = nullptr,
+                               const SnapshotFn& snapshot = {});
 
 }  // namespace p3d::texture

@@ -1,5 +1,6 @@
 #include "pipeline/texture/texture_stage.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -45,6 +46,8 @@ std::shared_ptr<const FeatureNet> feature_net_for(const std::string& resolved) {
     net = load_vgg16(base.substr(6));
   } else if (base == "vgg16-random") {
     net = random_vgg16(0);
+  } else if (is_keras_feature_net(base)) {
+    net = load_keras_features(base);
   } else {
     net = load_graph_features(base);
   }
@@ -129,6 +132,8 @@ void TextureStageOptions::Check() const {
   require(samples >= 16 && samples <= 16384, "samples: must be in [16, 16384]");
   require(style_samples >= 16 && style_samples <= 65536, "style_samples: must be in [16, 65536]");
   require(resample_every >= 1, "resample_every: must be at least 1");
+  require(detail_levels >= -1 && detail_levels <= 4, "detail_levels: must be in [-1, 4]");
+  require(snapshot_every >= 0, "snapshot_every: must be at least 0");
 }
 
 nlohmann::json texture_options_json(const TextureStageOptions& o) {
@@ -139,6 +144,7 @@ nlohmann::json texture_options_json(const TextureStageOptions& o) {
           {"samples", o.samples},
           {"style_samples", o.style_samples},
           {"resample_every", o.resample_every},
+          {"detail_levels", o.detail_levels},
           {"style_weight", o.style_weight},
           {"content_weight", o.content_weight},
           {"optimizer", "adam"},
@@ -212,7 +218,8 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
                                      const cv::Mat& style_image, const Landmarks68& style_landmarks,
                                      const TextureStageOptions& options,
                                      const TextureProgressFn& progress,
-                                     const std::atomic<bool>* cancel) {
+                                     const std::atomic<bool>* cancel,
+                                     const TextureSnapshotFn& snapshot) {
   options.Check();
   render::validate_mesh(mesh);
   require(!content_texture.empty() && content_texture.type() == CV_8UC3,
@@ -262,9 +269,24 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   s.content_weight = 4.0 * options.content_weight;
   s.style_weight = options.style_weight;
   s.seed = options.seed;
+  result.texels_per_pixel = texels_per_pixel(views[0], t);
+  result.detail_levels =
+      options.detail_levels >= 0
+          ? options.detail_levels
+          : std::clamp(static_cast<int>(std::lround(std::log2(std::max(result.texels_per_pixel, 1.0)))),
+                       0, s.pyramid_levels - 2);
+  s.detail_levels = result.detail_levels;
+  s.snapshot_every = snapshot ? options.snapshot_every : 0;
+  SnapshotFn on_snapshot;
+  if (snapshot) {
+    on_snapshot = [&](int iteration, const torch::Tensor& texture) {
+      snapshot(iteration, tensor_to_bgr(texture));
+    };
+  }
   start = Clock::now();
-  const torch::Tensor stylized = optimize_texture(bgr_to_tensor(content), views, style, *net, s,
-                                                  progress, cancel, &result.optimize_parts);
+  const torch::Tensor stylized =
+      optimize_texture(bgr_to_tensor(content), views, style, *net, s, progress, cancel,
+                       &result.optimize_parts, on_snapshot);
   result.optimize_seconds = seconds_since(start);
   result.texture = tensor_to_bgr(stylized);
   spdlog::debug("texture: {} iterations with {} in {:.1f} s", options.iterations,

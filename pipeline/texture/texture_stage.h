@@ -30,6 +30,10 @@ struct TextureStageOptions {
   int samples = 1024;           // output locations per iteration
   int style_samples = 5000;
   int resample_every = 10;
+  // Finest Laplacian levels that keep the photo's detail instead of being optimised; -1 = as
+  // many as the frontal view does not resolve (round(log2 texels per view pixel)).
+  int detail_levels = -1;
+  int snapshot_every = 0;  // iterations between snapshots of the texture (0 = none)
   uint64_t seed = 0;
   // "" = the default: $PORTRAIT3D_VGG16 (path of torchvision's vgg16-397923af.pth) when set,
   // else "centernet". Also "vgg16:PATH", "vgg16-random", "facemesh", "blazeface"; a suffix
@@ -72,6 +76,8 @@ struct OptimizeTimings {
 struct TextureStageResult {
   cv::Mat texture;          // CV_8UC3 BGR, texture_size square
   std::string feature_net;  // the network used, e.g. "centernet"
+  int detail_levels = 0;    // as resolved from the options
+  double texels_per_pixel = 0;  // of the frontal view (texture_lookup.h)
   double view_seconds = 0;  // rasterising the view bank
   double style_seconds = 0;
   double optimize_seconds = 0;
@@ -79,16 +85,20 @@ struct TextureStageResult {
 };
 
 using TextureProgressFn = std::function<void(int iteration, int total)>;
+// The texture as it is after `iteration` iterations (0 = the photo's), CV_8UC3 BGR.
+using TextureSnapshotFn = std::function<void(int iteration, const cv::Mat& texture)>;
 
 // mesh: the deformed mesh in the photo's frame with UVs; content_texture: its canonical
 // texture, 8-bit BGR (resized to texture_size when needed); style_image: 8-bit BGR artwork;
 // style_landmarks: its 68 points, which select the face region the style is taken from.
+// `snapshot`, when set, is called as options.snapshot_every says (texture_optimizer.h).
 // Throws p3d::Error (kInvalidArgument for bad input, kCanceled once `cancel` is set).
 TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& content_texture,
                                      const cv::Mat& style_image, const Landmarks68& style_landmarks,
                                      const TextureStageOptions& options,
                                      const TextureProgressFn& progress,
-                                     const std::atomic<bool>* cancel);
+                                     const std::atomic<bool>* cancel,
+                                     const TextureSnapshotFn& snapshot = {});
 
 // The style image's face, framed as the views frame the mesh (the face fills 0.9 of a `size`
 // square), and its CV_8U mask (1 inside): the hull of the 68 landmarks with the brows lifted

@@ -1,13 +1,13 @@
-// Loads a TF.js graph model (model.json + weight shards) from disk into @tensorflow/tfjs with
-// its pure-JS CPU backend: no tfjs-node, no fetch. Shared by tfjs_parity.mjs and tfjs_bench.mjs.
+// Loads a TF.js graph or layers model (model.json + weight shards) from disk into
+// @tensorflow/tfjs with its pure-JS CPU backend: no tfjs-node, no fetch. Shared by tfjs_parity.mjs and tfjs_bench.mjs.
 import fs from 'node:fs';
 import path from 'node:path';
 import * as tf from '@tensorflow/tfjs';
 
 export { tf };
 
-export async function loadGraphModelFromDisk(modelJson) {
-  await tf.setBackend('cpu');
+// The model.json and its weights as a tfjs IO handler.
+function handlerFromDisk(modelJson) {
   const json = JSON.parse(fs.readFileSync(modelJson, 'utf8'));
   const dir = path.dirname(modelJson);
   const weightSpecs = [];
@@ -18,7 +18,7 @@ export async function loadGraphModelFromDisk(modelJson) {
   }
   const all = Buffer.concat(buffers);
   const weightData = all.buffer.slice(all.byteOffset, all.byteOffset + all.byteLength);
-  const handler = tf.io.fromMemory({
+  return tf.io.fromMemory({
     modelTopology: json.modelTopology,
     format: json.format,
     generatedBy: json.generatedBy,
@@ -27,7 +27,18 @@ export async function loadGraphModelFromDisk(modelJson) {
     weightSpecs,
     weightData,
   });
-  return tf.loadGraphModel(handler);
+}
+
+export async function loadGraphModelFromDisk(modelJson) {
+  await tf.setBackend('cpu');
+  return tf.loadGraphModel(handlerFromDisk(modelJson));
+}
+
+// A Keras layers model (tf.loadLayersModel) whose outputs are the named layers' outputs.
+export async function loadLayersFromDisk(modelJson, layerNames) {
+  await tf.setBackend('cpu');
+  const model = await tf.loadLayersModel(handlerFromDisk(modelJson));
+  return tf.model({ inputs: model.inputs, outputs: layerNames.map((n) => model.getLayer(n).output) });
 }
 
 // A float32 tensor from a raw little-endian file written by the C++ side.

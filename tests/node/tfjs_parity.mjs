@@ -7,7 +7,7 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { execFileSync } from 'node:child_process';
-import { tf, loadGraphModelFromDisk, readRawTensor } from './tfjs_model.mjs';
+import { tf, loadGraphModelFromDisk, loadLayersFromDisk, readRawTensor } from './tfjs_model.mjs';
 
 const args = {};
 for (let i = 2; i + 1 < process.argv.length; i += 2) args[process.argv[i].replace(/^--/, '')] = process.argv[i + 1];
@@ -17,10 +17,21 @@ for (const k of ['tool', 'photos', 'work']) {
 
 // Input size and normalisation as @vladmandic/human feeds each model (src/face/*.ts):
 // facemesh crop / 255, blazeface x / 127.5 - 1, faceres 0..255.
+// The Keras layers models of nsfwjs at their declared input sizes, fed as the texture stage feeds
+// them ([-1, 1]), at the layers pipeline/texture/keras_features.cc reads.
 const models = [
   { name: 'facemesh', size: 192, scale: 1 / 255, offset: 0 },
   { name: 'blazeface', size: 256, scale: 1 / 127.5, offset: -1 },  // human 3.3.6 ships the 256 model
   { name: 'faceres', size: 224, scale: 1, offset: 0 },
+  {
+    name: 'inception_v3', size: 299, scale: 1 / 127.5, offset: -1,
+    layers: ['activation_1', 'activation_2', 'activation_3', 'activation_5', 'mixed0', 'mixed1', 'mixed2', 'mixed3'],
+  },
+  {
+    name: 'mobilenet_v2', size: 224, scale: 1 / 127.5, offset: -1,
+    layers: ['Conv1_relu', 'block_1_expand_relu', 'block_2_expand_relu', 'block_3_expand_relu',
+      'block_5_expand_relu', 'block_6_expand_relu', 'block_8_expand_relu', 'block_10_expand_relu'],
+  },
 ];
 const maxPerDir = 3;  // keeps the test well under a minute
 
@@ -40,7 +51,8 @@ for (const m of models) {
   const work = path.join(args.work, m.name);
   fs.rmSync(work, { recursive: true, force: true });
   try {
-    execFileSync(args.tool, [m.name, String(m.size), String(m.scale), String(m.offset), work, ...photos], { stdio: 'inherit' });
+    const spec = m.layers ? `${m.name}@${m.layers.join(',')}` : m.name;
+    execFileSync(args.tool, [spec, String(m.size), String(m.scale), String(m.offset), work, ...photos], { stdio: 'inherit' });
   } catch (e) {
     console.log(`${m.name}: FAIL, our runtime exited with status ${e.status}`);
     ++failures;
@@ -50,10 +62,10 @@ for (const m of models) {
   for (let p = 0; p < photos.length; ++p) {
     const dir = path.join(work, String(p));
     const manifest = JSON.parse(fs.readFileSync(path.join(dir, 'manifest.json'), 'utf8'));
-    if (!model) model = await loadGraphModelFromDisk(manifest.model);
-    const input = readRawTensor(path.join(dir, manifest.input.file), manifest.input.shape);
     const names = manifest.outputs.map((o) => o.name);
-    let refs = model.execute({ [manifest.input.name]: input }, names);
+    if (!model) model = m.layers ? await loadLayersFromDisk(manifest.model, names) : await loadGraphModelFromDisk(manifest.model);
+    const input = readRawTensor(path.join(dir, manifest.input.file), manifest.input.shape);
+    let refs = m.layers ? model.predict(input) : model.execute({ [manifest.input.name]: input }, names);
     if (!Array.isArray(refs)) refs = [refs];
     for (let k = 0; k < names.length; ++k) {
       const o = manifest.outputs[k];

@@ -1,9 +1,11 @@
-// Test helper for tests/node/tfjs_parity.mjs: feeds one photo to a graph model with our runtime
-// and writes the input tensor and every output as raw little-endian float32, plus a JSON
-// manifest, so the node script can feed the identical input to @tensorflow/tfjs and compare.
+// Test helper for tests/node/tfjs_parity.mjs: feeds one photo to a graph model or a layers model
+// with our runtime and writes the input tensor and every output as raw little-endian float32
+// (NHWC, as tfjs holds them), plus a JSON manifest, so the node script can feed the identical
+// input to @tensorflow/tfjs and compare.
 //
 // usage: tfjs_parity_tool MODEL SIZE SCALE OFFSET OUT_DIR IMAGE...
-//   MODEL = asset name ("facemesh" = asset facemesh_json, checksum verified)
+//   MODEL = asset name ("facemesh" = asset facemesh_json, checksum verified): a graph model's
+//   outputs; or NAME@LAYER,LAYER,... : those layers of the layers model NAME
 //   writes OUT_DIR/<k>/ for the k-th image; input = RGB photo resized to SIZE x SIZE, value * SCALE
 //   + OFFSET (the model's normalisation)
 
@@ -12,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -19,6 +22,7 @@
 #include "pipeline/core/assets.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/tfjs/graph_model.h"
+#include "pipeline/tfjs/layers_model.h"
 #include "proto/error.h"
 
 namespace {
@@ -47,9 +51,21 @@ int main(int argc, char** argv) {
     const float scale = std::stof(argv[3]);
     const float offset = std::stof(argv[4]);
 
-    const std::filesystem::path model_json = p3d::core::asset_path(std::string(argv[1]) + "_json");
-    p3d::core::asset_path(std::string(argv[1]) + "_bin");
-    auto model = p3d::tfjs::GraphModel::load(model_json);
+    const std::string spec = argv[1];
+    const size_t at = spec.find('@');
+    const std::string asset = spec.substr(0, at);
+    const std::filesystem::path model_json = p3d::core::asset_path(asset + "_json");
+    p3d::core::asset_path(asset + "_bin");
+    std::shared_ptr<const p3d::tfjs::GraphModel> graph;
+    std::shared_ptr<const p3d::tfjs::LayersModel> layers;
+    std::vector<std::string> layer_names;
+    if (at == std::string::npos) {
+      graph = p3d::tfjs::GraphModel::load(model_json);
+    } else {
+      layers = p3d::tfjs::LayersModel::load(model_json);
+      std::stringstream list(spec.substr(at + 1));
+      for (std::string name; std::getline(list, name, ',');) layer_names.push_back(name);
+    }
     for (int arg = 6; arg < argc; ++arg) {
       const std::filesystem::path out_dir =
           std::filesystem::path(argv[5]) / std::to_string(arg - 6);
@@ -63,8 +79,16 @@ int main(int argc, char** argv) {
                                 .mul(scale)
                                 .add(offset);
 
-      const std::string input_name = model->input_names().at(0);
-      std::map<std::string, torch::Tensor> outputs = model->run({{input_name, input}});
+      std::string input_name = "input";
+      std::map<std::string, torch::Tensor> outputs;
+      if (graph) {
+        input_name = graph->input_names().at(0);
+        outputs = graph->run({{input_name, input}});
+      } else {
+        for (auto& [name, t] : layers->run(input.permute({0, 3, 1, 2}), layer_names)) {
+          outputs[name] = t.permute({0, 2, 3, 1});
+        }
+      }
 
       nlohmann::json manifest;
       manifest["model"] = model_json.string();

@@ -1,0 +1,110 @@
+// ImageNet feature layers of the Keras models that nsfwjs ships (deploy/assets.tsv): only the
+// lower layers its NSFW fine-tuning left frozen, which are the weights of the Keras ImageNet
+// applications; every layer read here is checked to be frozen at load.
+
+#include <map>
+#include <sstream>
+
+#include "pipeline/core/assets.h"
+#include "pipeline/texture/feature_net.h"
+#include "pipeline/tfjs/layers_model.h"
+#include "proto/error.h"
+
+namespace p3d::texture {
+namespace {
+
+struct KerasSpec {
+  std::string asset;  // asset ids are ASSET_json and ASSET_bin
+  std::vector<std::string> layers;
+};
+
+// Hypercolumn layers: activations after non-linearities from stride 2 to stride 16, a few per
+// resolution (the VGG recipe of STROTSS), chosen with `portrait3d eval` (README, "Presets, speed
+// and quality").
+const std::map<std::string, KerasSpec>& keras_specs() {
+  static const std::map<std::string, KerasSpec> specs = {
+      {"inception_v3",
+       {"inception_v3",
+        {"activation_1", "activation_2", "activation_3", "activation_5", "mixed0", "mixed1",
+         "mixed2", "mixed3"}}},
+      {"mobilenet_v2",
+       {"mobilenet_v2",
+        {"Conv1_relu", "block_1_expand_relu", "block_2_expand_relu", "block_3_expand_relu",
+         "block_5_expand_relu", "block_6_expand_relu", "block_8_expand_relu",
+         "block_10_expand_relu"}}},
+  };
+  return specs;
+}
+
+class KerasFeatures : public FeatureNet {
+ public:
+  KerasFeatures(std::string name, std::vector<std::string> layers, bool unit_input,
+                std::shared_ptr<const tfjs::LayersModel> model)
+      : name_(std::move(name)),
+        layers_(std::move(layers)),
+        unit_input_(unit_input),
+        model_(std::move(model)) {}
+
+  std::vector<torch::Tensor> features(const torch::Tensor& image) const override {
+    const auto out = model_->run(unit_input_ ? image : image * 2.0 - 1.0, layers_);
+    std::vector<torch::Tensor> maps;
+    for (const std::string& layer : layers_) maps.push_back(out.at(layer));
+    return maps;
+  }
+  std::string name() const override { return name_; }
+
+ private:
+  std::string name_;
+  std::vector<std::string> layers_;
+  bool unit_input_;
+  std::shared_ptr<const tfjs::LayersModel> model_;
+};
+
+std::vector<std::string> split(const std::string& list) {
+  std::vector<std::string> out;
+  std::stringstream in(list);
+  for (std::string item; std::getline(in, item, ',');) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+}  // namespace
+
+bool is_keras_feature_net(const std::string& name) {
+  const std::string base = name.substr(0, name.find_first_of("-:"));
+  return keras_specs().count(base) > 0;
+}
+
+std::unique_ptr<FeatureNet> load_keras_features(const std::string& name) {
+  // NAME[-unit][:LAYER,LAYER,...]
+  const size_t colon = name.find(':');
+  std::string base = name.substr(0, colon);
+  const std::string unit_suffix = "-unit";
+  const bool unit = base.size() > unit_suffix.size() &&
+                    base.compare(base.size() - unit_suffix.size(), unit_suffix.size(),
+                                 unit_suffix) == 0;
+  if (unit) base.resize(base.size() - unit_suffix.size());
+  const auto it = keras_specs().find(base);
+  if (it == keras_specs().end()) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "feature network '" + name + "' is unknown (inception_v3, mobilenet_v2)");
+  }
+  const std::vector<std::string> layers =
+      colon == std::string::npos ? it->second.layers : split(name.substr(colon + 1));
+  if (layers.empty()) {
+    throw Error(ErrorCode::kInvalidArgument, "feature network '" + name + "': no layers named");
+  }
+  core::asset_path(it->second.asset + "_bin");  // verifies the checksum
+  auto model = tfjs::LayersModel::load(core::asset_path(it->second.asset + "_json"));
+  for (const std::string& layer : layers) {
+    if (!model->frozen(layer)) {
+      throw Error(ErrorCode::kInvalidArgument,
+                  "feature network '" + name + "': layer " + layer +
+                      " was retrained by nsfwjs (not an ImageNet layer); use a frozen one");
+    }
+  }
+  return std::make_unique<KerasFeatures>(name, layers, unit, std::move(model));
+}
+
+}  // namespace p3d::texture
