@@ -16,12 +16,13 @@ namespace {
 
 int run_eval(Args& args) {
   args.parse({"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations",
-              "view-size", "texture-size", "seed", "feature-net"},
-             {});
+              "view-size", "texture-size", "seed", "feature-net", "style-weight", "content-weight"},
+             {"no-2d"});
   if (args.help()) {
     std::cout << "  --pairs N                 the first N of all content x style pairs, "
                  "ordered so every image appears (N >= the larger count; default all)\n"
                  "  --pair CONTENT:STYLE      one pair by file name or stem; repeat for more\n"
+                 "  --no-2d                   skip the 2D STROTSS baseline (to compare networks)\n"
                  "  writes DIR/eval.json, DIR/eval.png and DIR/pairs/<content>__<style>.png\n";
     return 0;
   }
@@ -42,6 +43,7 @@ int run_eval(Args& args) {
   options.named_pairs = pair_flags(args);
   options.params = job_params_from_flags(args);
   options.feature_net = args.value_or("feature-net", "");
+  options.with_2d = !args.has("no-2d");
   std::filesystem::create_directories(options.out_dir);
 
   const nlohmann::json report = evaluation::run_evaluation(
@@ -53,7 +55,8 @@ int run_eval(Args& args) {
 P3D_COMMAND("eval",
             "eval --content-dir DIR --style-dir DIR --out DIR [--pairs N | --pair CONTENT:STYLE "
             "...] [--preset fast|default|high] [--iterations N] [--view-size PX] "
-            "[--texture-size PX] [--seed N] [--feature-net NAME]",
+            "[--texture-size PX] [--seed N] [--style-weight W] [--content-weight W] "
+            "[--feature-net NAME] [--no-2d]",
             "identity and style scores of stylizations vs geometry-only and 2D baselines",
             run_eval);
 

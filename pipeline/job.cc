@@ -74,6 +74,8 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   const JobParams& params = input.params;
   texture::TextureStageOptions tex_options =
       texture::job_texture_options(params, extras.feature_net);
+  tex_options.detail_levels = extras.detail_levels;
+  tex_options.Check();
   const auto report = [&](const std::string& stage, int step, int steps, double fraction) {
     if (progress) progress({stage, step, steps, fraction});
   };

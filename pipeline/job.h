@@ -17,6 +17,7 @@ struct StylizeExtras {
   // Iterations between scores of the texture as it is optimised (result.json scores.curve,
   // also at iteration 0 and after the last); 0 = none.
   int score_every = 10;
+  int detail_levels = -1;  // TextureStageOptions::detail_levels (-1 = auto)
 };
 
 // Runs every stage and writes into input.output_dir: model.glb, texture.png,

@@ -92,8 +92,8 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
               const geometry::GeometryOptions& geo_options,
               const texture::TextureStageOptions& tex_options,
               std::optional<std::vector<float>>& content_identity,
-              std::optional<std::vector<float>>& style_reference, ArtifactWriter& writer,
-              const EvalLogFn& stage) {
+              std::optional<std::vector<float>>& style_reference, bool with_2d,
+              ArtifactWriter& writer, const EvalLogFn& stage) {
   json seconds;
   stage("geometry");
   auto start = Clock::now();
@@ -108,13 +108,17 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
       geo.mesh, geo.texture, style, geo.style.landmarks, tex_options, {}, nullptr);
   seconds["texture_ours"] = seconds_since(start);
 
-  stage("texture (2D STROTSS)");
-  start = Clock::now();
-  texture::TextureStageOptions flat_options = tex_options;
-  flat_options.flat = true;
-  const texture::TextureStageResult flat = texture::run_texture_stage(
-      geo.mesh, geo.texture, style, geo.style.landmarks, flat_options, {}, nullptr);
-  seconds["texture_2d"] = seconds_since(start);
+  cv::Mat flat_texture = geo.texture;  // stands in for the 2D result when it does not run
+  if (with_2d) {
+    stage("texture (2D STROTSS)");
+    start = Clock::now();
+    texture::TextureStageOptions flat_options = tex_options;
+    flat_options.flat = true;
+    flat_texture = texture::run_texture_stage(geo.mesh, geo.texture, style, geo.style.landmarks,
+                                              flat_options, {}, nullptr)
+                       .texture;
+    seconds["texture_2d"] = seconds_since(start);
+  }
 
   stage("scoring");
   start = Clock::now();
@@ -122,7 +126,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   if (!style_reference) style_reference = scoring::artwork_style(style, geo.style.landmarks);
   std::array<std::vector<ResultView>, kMethodCount> views;
   views[kGeometryOnly] = pipeline::render_result_views(geo.mesh, geo.texture, scoring::kScoreSize);
-  views[kFlat] = pipeline::render_result_views(geo.mesh, flat.texture, scoring::kScoreSize);
+  views[kFlat] = pipeline::render_result_views(geo.mesh, flat_texture, scoring::kScoreSize);
   views[kOurs] = pipeline::render_result_views(geo.mesh, ours.texture, scoring::kScoreSize);
   for (int m = 0; m < kMethodCount; ++m) {
     const ResultView& frontal = views[m].at(0);
@@ -131,10 +135,13 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   seconds["scoring"] = seconds_since(start);
 
   // render_result_views: 0 frontal, 1 yaw -30, 4 yaw +30.
-  const std::vector<ResultView> strip = {
-      named(views[kGeometryOnly][0], kMethods[kGeometryOnly].label),
-      named(views[kFlat][0], kMethods[kFlat].label), named(views[kOurs][0], kMethods[kOurs].label),
-      named(views[kOurs][1], "ours yaw -30"), named(views[kOurs][4], "ours yaw +30")};
+  std::vector<ResultView> strip = {named(views[kGeometryOnly][0], kMethods[kGeometryOnly].label)};
+  if (with_2d) strip.push_back(named(views[kFlat][0], kMethods[kFlat].label));
+  for (const ResultView& v :
+       {named(views[kOurs][0], kMethods[kOurs].label), named(views[kOurs][1], "ours yaw -30"),
+        named(views[kOurs][4], "ours yaw +30")}) {
+    strip.push_back(v);
+  }
   const std::string picture = "pairs/" + run.name + ".png";
   run.strip = pipeline::contact_sheet(content, style, strip);
   writer.png(picture, run.strip);
@@ -252,7 +259,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
     const auto pair_start = Clock::now();
     try {
       run_pair(run, contents[run.content], styles[run.style], geo_options, tex_options,
-               identities[run.content], style_descriptors[run.style], writer, say);
+               identities[run.content], style_descriptors[run.style], options.with_2d, writer, say);
       char took[32];
       std::snprintf(took, sizeof took, "%.1f s", seconds_since(pair_start));
       say(std::string("done in ") + took);
@@ -279,9 +286,10 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
       const json& seconds = run.record["seconds"];
       const double geometry = seconds["geometry"];
       const std::array<double, kMethodCount> method_seconds = {
-          geometry, geometry + seconds["texture_2d"].get<double>(),
+          geometry, geometry + seconds.value("texture_2d", 0.0),
           geometry + seconds["texture_ours"].get<double>()};
       for (int m = 0; m < kMethodCount; ++m) {
+        if (m == kFlat && !options.with_2d) continue;
         bool identity_hit = false, style_hit = false;
         const json identity = score(run.methods[m].identity, run.content, identities, content_pool,
                                     contents, scoring::cosine_similarity, identity_hit);
@@ -303,6 +311,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
 
   json summary = json::object();
   for (int m = 0; m < kMethodCount; ++m) {
+    if (m == kFlat && !options.with_2d) continue;
     const Totals& t = totals[m];
     const double n = std::max(1, t.n);
     summary[kMethods[m].key] = {{"label", kMethods[m].label},
@@ -343,15 +352,16 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
 std::string summary_table(const json& report) {
   std::string table;
   char line[160];
-  std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %10s\n", "method", "pairs",
-                "identity cos", "identity top-1", "style top-1", "seconds");
+  std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %15s %10s\n", "method", "pairs",
+                "identity cos", "identity top-1", "style top-1", "style distance", "seconds");
   table += line;
   for (const Method& m : kMethods) {
+    if (!report.at("summary").contains(m.key)) continue;
     const json& s = report.at("summary").at(m.key);
-    std::snprintf(line, sizeof line, "%-14s %6d %13.3f %15.3f %12.3f %10.1f\n", m.label,
+    std::snprintf(line, sizeof line, "%-14s %6d %13.3f %15.3f %12.3f %15.3f %10.1f\n", m.label,
                   s.at("pairs").get<int>(), s.at("identity_cos_mean").get<double>(),
                   s.at("identity_top1").get<double>(), s.at("style_top1").get<double>(),
-                  s.at("seconds").get<double>());
+                  s.at("style_distance_mean").get<double>(), s.at("seconds").get<double>());
     table += line;
   }
   std::snprintf(line, sizeof line,

@@ -18,19 +18,18 @@ struct KerasSpec {
   std::vector<std::string> layers;
 };
 
-// Hypercolumn layers: activations after non-linearities from stride 2 to stride 16, a few per
-// resolution (the VGG recipe of STROTSS), chosen with `portrait3d eval` (README, "Presets, speed
-// and quality").
+// Hypercolumn layers: activations after non-linearities from stride 2 to stride 16, one or two
+// per resolution (the VGG recipe of STROTSS). For InceptionV3, the early convolutions plus
+// mixed0..mixed3 (1920 channels) cost 70-81 s of texture stage a default job on the three dev
+// pairs with style distances 0.37-0.49; this set of 5 (832 channels) 31-37 s and 0.33-0.43,
+// identity alike (README, "Presets, speed and quality").
 const std::map<std::string, KerasSpec>& keras_specs() {
   static const std::map<std::string, KerasSpec> specs = {
       {"inception_v3",
-       {"inception_v3",
-        {"activation_1", "activation_2", "activation_3", "activation_5", "mixed0", "mixed1",
-         "mixed2", "mixed3"}}},
+       {"inception_v3", {"activation_2", "activation_3", "activation_5", "mixed0", "mixed2"}}},
       {"mobilenet_v2",
        {"mobilenet_v2",
-        {"Conv1_relu", "block_1_expand_relu", "block_2_expand_relu", "block_3_expand_relu",
-         "block_5_expand_relu", "block_6_expand_relu", "block_8_expand_relu",
+        {"Conv1_relu", "block_1_expand_relu", "block_3_expand_relu", "block_6_expand_relu",
          "block_10_expand_relu"}}},
   };
   return specs;
@@ -81,9 +80,9 @@ std::unique_ptr<FeatureNet> load_keras_features(const std::string& name) {
   const size_t colon = name.find(':');
   std::string base = name.substr(0, colon);
   const std::string unit_suffix = "-unit";
-  const bool unit = base.size() > unit_suffix.size() &&
-                    base.compare(base.size() - unit_suffix.size(), unit_suffix.size(),
-                                 unit_suffix) == 0;
+  const bool unit =
+      base.size() > unit_suffix.size() &&
+      base.compare(base.size() - unit_suffix.size(), unit_suffix.size(), unit_suffix) == 0;
   if (unit) base.resize(base.size() - unit_suffix.size());
   const auto it = keras_specs().find(base);
   if (it == keras_specs().end()) {

@@ -57,10 +57,10 @@ double texels_per_pixel(const ViewSampler& view, int64_t texture_size) {
   using torch::indexing::Slice;
   const torch::Tensor grid = view.grid[0];  // [H, W, 2], [-1, 1] spans the texture
   const torch::Tensor inside = view.coverage[0][0] > 0.999f;
-  const torch::Tensor across = (grid.index({Slice(), Slice(1)}) - grid.index({Slice(), Slice(0, -1)}))
-                                   .norm(2, -1)
-                                   .index({inside.index({Slice(), Slice(1)}) &
-                                           inside.index({Slice(), Slice(0, -1)})});
+  const torch::Tensor across =
+      (grid.index({Slice(), Slice(1)}) - grid.index({Slice(), Slice(0, -1)}))
+          .norm(2, -1)
+          .index({inside.index({Slice(), Slice(1)}) & inside.index({Slice(), Slice(0, -1)})});
   const torch::Tensor down = (grid.index({Slice(1)}) - grid.index({Slice(0, -1)}))
                                  .norm(2, -1)
                                  .index({inside.index({Slice(1)}) & inside.index({Slice(0, -1)})});

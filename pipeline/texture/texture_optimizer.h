@@ -23,10 +23,10 @@ struct OptimizerSettings {
   // zero, so its first steps are 10x the rate on every texel a gradient reaches, speckle that
   // later iterations do not undo (README, "Presets, speed and quality").
   double learning_rate = 0.01;
-  int pyramid_levels = 6;       // Laplacian levels; the coarsest is texture_size / 2^(levels-1)
-  int samples = 1024;           // output locations per iteration
-  int style_samples = 5000;     // style hypercolumns, drawn once
-  int resample_every = 10;      // iterations between redraws of the output locations
+  int pyramid_levels = 6;    // Laplacian levels; the coarsest is texture_size / 2^(levels-1)
+  int samples = 1024;        // output locations per iteration
+  int style_samples = 5000;  // style hypercolumns, drawn once
+  int resample_every = 10;   // iterations between redraws of the output locations
   // The finest `detail_levels` pyramid levels are not optimised: they keep the content
   // texture's detail. Levels finer than the views resolve get only weak, noisy gradients, and
   // Adam moves every value a full step whatever its gradient's size: per-texel colour grain.
@@ -61,7 +61,6 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
                                const std::vector<ViewSampler>& views, const StyleReference& style,
                                const FeatureNet& net, const OptimizerSettings& settings,
                                const IterationFn& progress, const std::atomic<bool>* cancel,
-                               OptimizeTimings* timings = nullptr,
-                               const SnapshotFn& snapshot = {});
+                               OptimizeTimings* timings = nullptr, const SnapshotFn& snapshot = {});
 
 }  // namespace p3d::texture

@@ -25,6 +25,15 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using core::seconds_since;
 
+// What the user's weights 1.0 mean to the loss. STROTSS scales its content weight by 16 at its
+// first scale and halves it per scale, 4 at its third (256 px, our views' size); at 4 and style
+// 1 the three dev pairs of `portrait3d bench` kept the photo's look (style distance 0.32-0.47
+// at the default preset, centernet). Content 2 and style 2 took it to 0.20-0.33 with identity
+// 0.64-0.84 (was 0.65-0.85); content 1 and style 4 gained no style and lost identity (0.51 on
+// Obama x Picasso).
+constexpr double kContentScale = 2.0;
+constexpr double kStyleScale = 2.0;
+
 void require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, message);
 }
@@ -264,17 +273,16 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   s.samples = options.samples;
   s.style_samples = options.style_samples;
   s.resample_every = options.resample_every;
-  // STROTSS scales the user's content weight by 16 at its first scale and halves it per
-  // scale; views here are one scale near the reference's third (256 px), hence 4.
-  s.content_weight = 4.0 * options.content_weight;
-  s.style_weight = options.style_weight;
+  s.content_weight = kContentScale * options.content_weight;
+  s.style_weight = kStyleScale * options.style_weight;
   s.seed = options.seed;
   result.texels_per_pixel = texels_per_pixel(views[0], t);
   result.detail_levels =
       options.detail_levels >= 0
           ? options.detail_levels
-          : std::clamp(static_cast<int>(std::lround(std::log2(std::max(result.texels_per_pixel, 1.0)))),
-                       0, s.pyramid_levels - 2);
+          : std::clamp(
+                static_cast<int>(std::lround(std::log2(std::max(result.texels_per_pixel, 1.0)))), 0,
+                s.pyramid_levels - 2);
   s.detail_levels = result.detail_levels;
   s.snapshot_every = snapshot ? options.snapshot_every : 0;
   SnapshotFn on_snapshot;

@@ -24,8 +24,8 @@ struct TextureStageOptions {
   // The 2D baseline: a single view that is the texture map itself (view_size square, the UV
   // chart the mesh uses as coverage) instead of the bank; view_count is then unused.
   bool flat = false;
-  double style_weight = 1.0;
-  double content_weight = 1.0;  // user scale; the STROTSS content weight is 4x this
+  double style_weight = 1.0;  // user scale; the STROTSS weights are 2x these (texture_stage.cc)
+  double content_weight = 1.0;
   double learning_rate = 0.01;  // Adam (texture_optimizer.h)
   int samples = 1024;           // output locations per iteration
   int style_samples = 5000;
@@ -74,11 +74,11 @@ struct OptimizeTimings {
 };
 
 struct TextureStageResult {
-  cv::Mat texture;          // CV_8UC3 BGR, texture_size square
-  std::string feature_net;  // the network used, e.g. "centernet"
-  int detail_levels = 0;    // as resolved from the options
+  cv::Mat texture;              // CV_8UC3 BGR, texture_size square
+  std::string feature_net;      // the network used, e.g. "centernet"
+  int detail_levels = 0;        // as resolved from the options
   double texels_per_pixel = 0;  // of the frontal view (texture_lookup.h)
-  double view_seconds = 0;  // rasterising the view bank
+  double view_seconds = 0;      // rasterising the view bank
   double style_seconds = 0;
   double optimize_seconds = 0;
   OptimizeTimings optimize_parts;

@@ -1,8 +1,8 @@
 #include "pipeline/tfjs/layers_model.h"
 
+#include <array>
 #include <fstream>
 #include <functional>
-#include <array>
 #include <limits>
 
 #include <nlohmann/json.hpp>
@@ -21,7 +21,7 @@ struct Layer {
   bool frozen = false;
   std::vector<int> inputs;
   std::function<torch::Tensor(const Tensors&)> fn;  // empty for the input layer
-  std::string unsupported;  // why this layer cannot run ("" = it can)
+  std::string unsupported;                          // why this layer cannot run ("" = it can)
   // A convolution whose one consumer, a batch norm, absorbed it: its own output is not kept.
   std::string folded_into;
 };
@@ -37,8 +37,7 @@ namespace F = torch::nn::functional;
 // Spatial padding of a Keras "valid"/"same" window on an [N, C, H, W] input: top, bottom, left,
 // right.
 std::array<int64_t, 4> window_pads(const std::string& padding, int64_t h, int64_t w,
-                                   const std::array<int64_t, 2>& k,
-                                   const std::array<int64_t, 2>& s,
+                                   const std::array<int64_t, 2>& k, const std::array<int64_t, 2>& s,
                                    const std::array<int64_t, 2>& d) {
   std::array<int64_t, 4> p{0, 0, 0, 0};
   if (padding == "same") {
@@ -120,7 +119,8 @@ Conv make_conv(const Json& c, const std::string& name, const std::string& type,
   conv.stride = pair_of(c, "strides", 1);
   conv.dilation = pair_of(c, "dilation_rate", 1);
   conv.padding = c.value("padding", "valid");
-  if (conv.padding != "valid" && conv.padding != "same") invalid(name + ": padding " + conv.padding);
+  if (conv.padding != "valid" && conv.padding != "same")
+    invalid(name + ": padding " + conv.padding);
   if (c.value("data_format", "channels_last") != "channels_last")
     invalid(name + ": only channels_last is supported");
   conv.activation = activation_fn(c.value("activation", "linear"));
@@ -160,13 +160,13 @@ torch::Tensor pool(const torch::Tensor& x, const Json& c, bool max) {
     const torch::Tensor in = padded ? pad_hw(x, p, -std::numeric_limits<double>::infinity()) : x;
     return torch::max_pool2d(in, {k[0], k[1]}, {s[0], s[1]});
   }
-  const torch::Tensor mean = torch::avg_pool2d(padded ? pad_hw(x, p, 0.0) : x, {k[0], k[1]},
-                                               {s[0], s[1]});
+  const torch::Tensor mean =
+      torch::avg_pool2d(padded ? pad_hw(x, p, 0.0) : x, {k[0], k[1]}, {s[0], s[1]});
   if (!padded) return mean;
   // TF averages over the window's pixels inside the image only.
-  const torch::Tensor inside = torch::avg_pool2d(
-      pad_hw(torch::ones({1, 1, x.size(2), x.size(3)}, x.options()), p, 0.0), {k[0], k[1]},
-      {s[0], s[1]});
+  const torch::Tensor inside =
+      torch::avg_pool2d(pad_hw(torch::ones({1, 1, x.size(2), x.size(3)}, x.options()), p, 0.0),
+                        {k[0], k[1]}, {s[0], s[1]});
   return mean / inside;
 }
 
@@ -206,12 +206,11 @@ std::function<torch::Tensor(const Tensors&)> make_layer(const std::string& type,
   if (type == "ZeroPadding2D") {
     const Json& p = c.at("padding");
     const std::array<int64_t, 4> pads =
-        p.is_number() ? std::array<int64_t, 4>{p.get<int64_t>(), p.get<int64_t>(),
-                                               p.get<int64_t>(), p.get<int64_t>()}
-                      : std::array<int64_t, 4>{p.at(0).at(0).get<int64_t>(),
-                                               p.at(0).at(1).get<int64_t>(),
-                                               p.at(1).at(0).get<int64_t>(),
-                                               p.at(1).at(1).get<int64_t>()};
+        p.is_number()
+            ? std::array<int64_t, 4>{p.get<int64_t>(), p.get<int64_t>(), p.get<int64_t>(),
+                                     p.get<int64_t>()}
+            : std::array<int64_t, 4>{p.at(0).at(0).get<int64_t>(), p.at(0).at(1).get<int64_t>(),
+                                     p.at(1).at(0).get<int64_t>(), p.at(1).at(1).get<int64_t>()};
     return [pads](const Tensors& in) { return pad_hw(in[0], pads, 0.0); };
   }
   if (type == "Concatenate") {
@@ -284,8 +283,8 @@ std::shared_ptr<const LayersModel> LayersModel::load(const std::filesystem::path
           (conv_layer.type != "Conv2D" && conv_layer.type != "DepthwiseConv2D")) {
         continue;
       }
-      Conv conv = make_conv(layers[bn.inputs[0]].at("config"), conv_layer.name, conv_layer.type,
-                            weights);
+      Conv conv =
+          make_conv(layers[bn.inputs[0]].at("config"), conv_layer.name, conv_layer.type, weights);
       if (layers[bn.inputs[0]]["config"].value("activation", "linear") != "linear") continue;
       const auto [scale, shift] = batch_norm_affine(layers[i].at("config"), bn.name, weights);
       conv.weight = (conv.weight * scale.view({-1, 1, 1, 1})).contiguous();
@@ -312,7 +311,9 @@ std::vector<std::string> LayersModel::layer_names() const {
   return names;
 }
 
-bool LayersModel::frozen(const std::string& name) const { return layer(name).frozen; }
+bool LayersModel::frozen(const std::string& name) const {
+  return layer(name).frozen;
+}
 
 std::map<std::string, torch::Tensor> LayersModel::run(
     const torch::Tensor& input, const std::vector<std::string>& outputs) const {

@@ -74,6 +74,15 @@ TEST(BenchCommand, RunsJobsAndReportsTheirStagesAndMemory) {
     EXPECT_GT(scores.at(key).at("style_distance").get<double>(), 0.0) << key;
   }
   EXPECT_GT(r.at("stage_seconds").at("scoring").get<double>(), 0.0);
+  // The texture is scored as it is optimised: the photo's texture first, the result last.
+  const json& curve = scores.at("curve");
+  ASSERT_EQ(curve.size(), 2u) << curve.dump();
+  EXPECT_EQ(curve[0].at("iteration"), 0);
+  EXPECT_EQ(curve[1].at("iteration"), 2);
+  EXPECT_NEAR(curve[1].at("style_distance").get<double>(),
+              scores.at("result").at("style_distance").get<double>(), 1e-9);
+  EXPECT_NEAR(curve[0].at("identity_cosine").get<double>(),
+              scores.at("photo_texture").at("identity_cosine").get<double>(), 0.05);
   fs::remove_all(out);
 }
 

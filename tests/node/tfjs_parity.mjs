@@ -18,19 +18,20 @@ for (const k of ['tool', 'photos', 'work']) {
 // Input size and normalisation as @vladmandic/human feeds each model (src/face/*.ts):
 // facemesh crop / 255, blazeface x / 127.5 - 1, faceres 0..255.
 // The Keras layers models of nsfwjs at their declared input sizes, fed as the texture stage feeds
-// them ([-1, 1]), at the layers pipeline/texture/keras_features.cc reads.
+// them ([-1, 1]), at the layers pipeline/texture/keras_features.cc reads (and mixed3, the deepest
+// layer tried).
 const models = [
   { name: 'facemesh', size: 192, scale: 1 / 255, offset: 0 },
   { name: 'blazeface', size: 256, scale: 1 / 127.5, offset: -1 },  // human 3.3.6 ships the 256 model
   { name: 'faceres', size: 224, scale: 1, offset: 0 },
   {
     name: 'inception_v3', size: 299, scale: 1 / 127.5, offset: -1,
-    layers: ['activation_1', 'activation_2', 'activation_3', 'activation_5', 'mixed0', 'mixed1', 'mixed2', 'mixed3'],
+    layers: ['activation_2', 'activation_3', 'activation_5', 'mixed0', 'mixed2', 'mixed3'],
   },
   {
     name: 'mobilenet_v2', size: 224, scale: 1 / 127.5, offset: -1,
-    layers: ['Conv1_relu', 'block_1_expand_relu', 'block_2_expand_relu', 'block_3_expand_relu',
-      'block_5_expand_relu', 'block_6_expand_relu', 'block_8_expand_relu', 'block_10_expand_relu'],
+    layers: ['Conv1_relu', 'block_1_expand_relu', 'block_3_expand_relu', 'block_6_expand_relu',
+      'block_10_expand_relu'],
   },
 ];
 const maxPerDir = 3;  // keeps the test well under a minute

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <tuple>
 
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
@@ -75,9 +76,10 @@ Problem tiny_problem() {
 }
 
 torch::Tensor run(const Problem& p, const IterationFn& progress = {},
-                  const std::atomic<bool>* cancel = nullptr) {
+                  const std::atomic<bool>* cancel = nullptr, const SnapshotFn& snapshot = {}) {
   static const TinyNet net;
-  return optimize_texture(p.content, p.views, p.style, net, p.settings, progress, cancel);
+  return optimize_texture(p.content, p.views, p.style, net, p.settings, progress, cancel, nullptr,
+                          snapshot);
 }
 
 TEST(Pyramid, ReconstructsItsImage) {
@@ -119,6 +121,51 @@ TEST(Optimizer, FirstStepMovesNoTexelByMoreThanTheRatePerLevel) {
   const double moved = (run(p) - p.content.clamp(0, 1)).abs().max().item<double>();
   EXPECT_GT(moved, 0.5 * p.settings.learning_rate);
   EXPECT_LE(moved, p.settings.pyramid_levels * p.settings.learning_rate + 1e-5);
+}
+
+// Mean step between neighbouring texels of `change`, per unit of its mean size: about 1 for
+// per-texel noise, far less for a change that is smooth over several texels.
+double roughness(const torch::Tensor& change) {
+  using torch::indexing::Slice;
+  const torch::Tensor dx = change.index({Slice(), Slice(), Slice(), Slice(1)}) -
+                           change.index({Slice(), Slice(), Slice(), Slice(0, -1)});
+  return dx.abs().mean().item<double>() / change.abs().mean().item<double>();
+}
+
+TEST(Optimizer, DetailLevelsKeepThePhotosFinestDetail) {
+  // With the two finest of 4 levels kept, what the optimiser changes is built from the 16 x 16
+  // level and coarser, upsampled: smooth from texel to texel. Optimising every level changes
+  // single texels too.
+  Problem p = tiny_problem();
+  p.content = (0.5f + 0.1f * torch::randn({1, 3, 64, 64})).clamp(0.2, 0.8);
+  p.settings.iterations = 10;
+  p.settings.learning_rate = 0.005;
+  p.settings.detail_levels = 2;
+  const torch::Tensor kept = run(p) - p.content;
+  p.settings.detail_levels = 0;
+  const torch::Tensor free = run(p) - p.content;
+  EXPECT_GT(kept.abs().mean().item<double>(), 0.005);  // it did move
+  EXPECT_LT(roughness(kept), 0.5 * roughness(free));
+  p.settings.detail_levels = p.settings.pyramid_levels;  // nothing left to optimise
+  EXPECT_THROW(run(p), Error);
+}
+
+TEST(Optimizer, SnapshotsComeAtTheStartEveryNIterationsAndAtTheEnd) {
+  Problem p = tiny_problem();
+  p.settings.iterations = 7;
+  p.settings.snapshot_every = 3;
+  std::vector<int> at;
+  torch::Tensor last;
+  const torch::Tensor out = run(p, {}, nullptr, [&](int iteration, const torch::Tensor& t) {
+    at.push_back(iteration);
+    EXPECT_FALSE(t.requires_grad());
+    if (iteration == 0) {
+      EXPECT_TRUE(torch::allclose(t, p.content.clamp(0, 1), 1e-5, 1e-5));
+    }
+    last = t.clone();
+  });
+  EXPECT_EQ(at, (std::vector<int>{0, 3, 6, 7}));
+  EXPECT_TRUE(torch::equal(last, out));
 }
 
 TEST(Optimizer, FixedSeedGivesIdenticalOutput) {
@@ -205,6 +252,31 @@ TEST(TextureStage, StylizesAQuadThroughRenderedViews) {
   cv::Scalar mean, stddev;
   cv::meanStdDev(r.texture(cv::Rect(32, 32, 64, 64)), mean, stddev);
   EXPECT_GT(stddev[0] + stddev[1] + stddev[2], 0.5);
+}
+
+TEST(TextureStage, KeepsTheLevelsItsViewsDoNotResolve) {
+  // A 64 px view of the quad in a 512 texture: about 8 texels a pixel, so the three finest
+  // levels keep the photo's detail; in a 128 texture, 2 a pixel: one level.
+  TextureStageOptions o;
+  o.iterations = 1;
+  o.view_size = 64;
+  o.view_count = 1;
+  o.samples = 64;
+  o.style_samples = 128;
+  o.feature_net = "vgg16-random";
+  const cv::Mat content(100, 100, CV_8UC3, cv::Scalar(200, 120, 60));
+  const cv::Mat style(80, 80, CV_8UC3, cv::Scalar(20, 40, 200));
+  for (const auto& [size, ratio, levels] : {std::tuple{512, 8.0, 3}, {128, 2.0, 1}}) {
+    o.texture_size = size;
+    const TextureStageResult r =
+        run_texture_stage(quad(), content, style, box_landmarks(10, 10, 60), o, {}, nullptr);
+    EXPECT_NEAR(r.texels_per_pixel, ratio, 0.15 * ratio) << size;
+    EXPECT_EQ(r.detail_levels, levels) << size;
+  }
+  o.detail_levels = 0;
+  EXPECT_EQ(run_texture_stage(quad(), content, style, box_landmarks(10, 10, 60), o, {}, nullptr)
+                .detail_levels,
+            0);
 }
 
 TEST(TextureStage, OptionsAndPresetsAreChecked) {

@@ -14,3 +14,4 @@ if(P3D_NODE)
   set_tests_properties(tfjs_parity PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300
                        ENVIRONMENT PORTRAIT3D_ASSETS_DIR=${p3d_test_assets})
 endif()
+p3d_add_test(tfjs_layers_model_test SOURCES layers_model_test.cc LIBS p3d_tfjs nlohmann_json::nlohmann_json)
