@@ -228,15 +228,21 @@ Landmarks68 box_landmarks(double x0, double y0, double size) {
   return points;
 }
 
-TEST(TextureStage, StylizesAQuadThroughRenderedViews) {
+// Stage options small enough for a test: 64 px views of a 128 texture, few samples.
+TextureStageOptions tiny_stage_options(int iterations, int views) {
   TextureStageOptions o;
-  o.iterations = 3;
+  o.iterations = iterations;
   o.view_size = 64;
   o.texture_size = 128;
-  o.view_count = 2;
+  o.view_count = views;
   o.samples = 64;
   o.style_samples = 128;
   o.feature_net = "vgg16-random";
+  return o;
+}
+
+TEST(TextureStage, StylizesAQuadThroughRenderedViews) {
+  const TextureStageOptions o = tiny_stage_options(3, 2);
   const cv::Mat content(100, 100, CV_8UC3, cv::Scalar(200, 120, 60));
   cv::Mat style(80, 80, CV_8UC3);
   cv::randu(style, cv::Scalar::all(0), cv::Scalar::all(255));
@@ -257,13 +263,7 @@ TEST(TextureStage, StylizesAQuadThroughRenderedViews) {
 TEST(TextureStage, KeepsTheLevelsItsViewsDoNotResolve) {
   // A 64 px view of the quad in a 512 texture: about 8 texels a pixel, so the three finest
   // levels keep the photo's detail; in a 128 texture, 2 a pixel: one level.
-  TextureStageOptions o;
-  o.iterations = 1;
-  o.view_size = 64;
-  o.view_count = 1;
-  o.samples = 64;
-  o.style_samples = 128;
-  o.feature_net = "vgg16-random";
+  TextureStageOptions o = tiny_stage_options(1, 1);
   const cv::Mat content(100, 100, CV_8UC3, cv::Scalar(200, 120, 60));
   const cv::Mat style(80, 80, CV_8UC3, cv::Scalar(20, 40, 200));
   for (const auto& [size, ratio, levels] : {std::tuple{512, 8.0, 3}, {128, 2.0, 1}}) {
