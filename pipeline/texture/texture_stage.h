@@ -36,11 +36,12 @@ struct TextureStageOptions {
   int snapshot_every = 0;  // iterations between snapshots of the texture (0 = none)
   uint64_t seed = 0;
   // "" = the default: $PORTRAIT3D_VGG16 (path of torchvision's vgg16-397923af.pth) when set,
-  // else "centernet". Also "vgg16:PATH", "vgg16-random", "facemesh", "blazeface"; a suffix
-  // "+softmax" adds the softmax transform of Wang et al. 2021. centernet is the default by
-  // `portrait3d eval` on 5 dev pairs (fast preset, 60 iterations, RMSprop then): faceres identity
-  // cosine 0.69 against 0.26 (facemesh), 0.10 (centernet+softmax), 0.09 (facemesh+softmax), style
-  // top-1 tied at 0.2 (README, "Presets, speed and quality").
+  // else "centernet". Also "vgg16:PATH", "vgg16-random", "facemesh", "blazeface", the ImageNet
+  // "inception_v3" and "mobilenet_v2" (feature_net.h); a suffix "+softmax" adds the softmax
+  // transform of Wang et al. 2021. centernet is the default by `portrait3d eval` on the 12 dev
+  // pairs at the default preset: style top-1 0.917 and identity top-1 1.0 as inception_v3, with
+  // style distance 0.238 against 0.318 and identity cosine 0.665 against 0.645; mobilenet_v2 and
+  // every +softmax fell far behind (README, "The feature network").
   std::string feature_net;
 
   // Throws p3d::Error(kInvalidArgument) naming the first bad field.
