@@ -140,7 +140,7 @@ paths:
       - name: name
         in: path
         required: true
-        schema: {type: string, enum: [model.glb, texture.png, views.png, result.json, landmarks.json]}
+        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json]}
       - $ref: '#/components/parameters/IfNoneMatch'
     get:
       operationId: getArtifact

@@ -1,6 +1,9 @@
 // portrait3d: exemplar-based 3D portrait stylization. One executable, several subcommands.
 
+#include <cstdlib>
 #include <iostream>
+#include <set>
+#include <utility>
 
 #include <spdlog/spdlog.h>
 
@@ -19,7 +22,9 @@ std::vector<Command>& command_registry() {
 namespace {
 
 void print_usage() {
-  std::cout << "usage: portrait3d [--threads N] [--log-level LEVEL] COMMAND [ARGS]\n\ncommands:\n";
+  std::cout
+      << "usage: portrait3d [--threads N] [--log-level LEVEL] COMMAND [ARGS]\n"
+         "  (environment: PORTRAIT3D_THREADS, PORTRAIT3D_LOG_LEVEL; the flags win)\n\ncommands:\n";
   for (const Command& command : command_registry()) {
     std::cout << "  " << command.name
               << std::string(18 - std::min<size_t>(17, command.name.size()), ' ') << command.summary
@@ -28,18 +33,39 @@ void print_usage() {
   std::cout << "\n`portrait3d COMMAND --help` shows a command's flags.\n";
 }
 
+// One global flag into `options`, from the command line or its environment variable.
+void apply_global(const std::string& flag, const std::string& value,
+                  core::ProcessOptions& options) {
+  Args global({flag, value});
+  global.parse({"threads", "log-level"}, {});
+  options.threads = global.int_or("threads", options.threads, 0, 256);
+  options.log_level = global.value_or("log-level", options.log_level);
+}
+
 int run(int argc, char** argv) {
   core::ProcessOptions options;
+  std::set<std::string> given;
   int i = 1;
   for (; i < argc; ++i) {
     const std::string arg = argv[i];
     if ((arg == "--threads" || arg == "--log-level") && i + 1 < argc) {
-      Args global({arg, argv[++i]});
-      global.parse({"threads", "log-level"}, {});
-      options.threads = global.int_or("threads", 0, 0, 256);
-      options.log_level = global.value_or("log-level", options.log_level);
+      apply_global(arg, argv[++i], options);
+      given.insert(arg);
     } else {
       break;
+    }
+  }
+  // Like every setting of the service, each global flag has an environment variable; a flag on
+  // the command line wins.
+  for (const auto& [flag, env] :
+       {std::pair{"--threads", "PORTRAIT3D_THREADS"}, {"--log-level", "PORTRAIT3D_LOG_LEVEL"}}) {
+    const char* value = std::getenv(env);
+    if (!value || !*value || given.count(flag)) continue;
+    try {
+      apply_global(flag, value, options);
+      if (std::string(flag) == "--log-level") core::check_log_level(options.log_level);
+    } catch (const Error& e) {
+      throw Error(e.code(), std::string(env) + ": " + e.what());
     }
   }
   if (i >= argc || std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h") {

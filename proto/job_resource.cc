@@ -41,8 +41,9 @@ bool is_terminal(JobState state) {
 
 bool is_artifact_name(const std::string& name) {
   static const std::regex views(R"(views/(0|[1-9][0-9]{0,2})\.png)");
-  return name == "model.glb" || name == "texture.png" || name == "views.png" ||
-         name == "result.json" || name == "landmarks.json" || std::regex_match(name, views);
+  return name == "model.glb" || name == "texture.png" || name == "texture_content.png" ||
+         name == "views.png" || name == "result.json" || name == "landmarks.json" ||
+         std::regex_match(name, views);
 }
 
 std::string artifact_media_type(const std::string& name) {

@@ -29,14 +29,18 @@ void setup_process(const ProcessOptions& options) {
   // libtorch starts with one thread here; oneDNN convolutions are 9-15x faster than without.
   set_compute_threads(options.threads);
   at::globalContext().setUserEnabledMkldnn(true);
+  check_log_level(options.log_level);
   const spdlog::level::level_enum level = spdlog::level::from_str(options.log_level);
-  if (level == spdlog::level::off && options.log_level != "off") {
-    throw Error(ErrorCode::kInvalidArgument, "unknown log level '" + options.log_level +
-                                                 "' (trace, debug, info, warn, error, off)");
-  }
   // Logs go to stderr: stdout carries command results (JSON) that callers pipe.
   if (!spdlog::get("portrait3d")) spdlog::set_default_logger(spdlog::stderr_color_mt("portrait3d"));
   spdlog::set_level(level);
+}
+
+void check_log_level(const std::string& name) {
+  if (spdlog::level::from_str(name) == spdlog::level::off && name != "off") {
+    throw Error(ErrorCode::kInvalidArgument,
+                "unknown log level '" + name + "' (trace, debug, info, warn, error, off)");
+  }
 }
 
 }  // namespace p3d::core

@@ -39,6 +39,21 @@ TEST(Cli, BadLogLevelIsRejected) {
   EXPECT_NE(r.output.find("unknown log level 'loud'"), std::string::npos) << r.output;
 }
 
+TEST(Cli, GlobalFlagsHaveEnvironmentVariables) {
+  ProcessResult r = run("assets", "PORTRAIT3D_LOG_LEVEL=loud");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.output.find("PORTRAIT3D_LOG_LEVEL: unknown log level 'loud'"), std::string::npos)
+      << r.output;
+  r = run("assets", "PORTRAIT3D_THREADS=many");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.output.find("PORTRAIT3D_THREADS"), std::string::npos) << r.output;
+  // The flag wins over the variable.
+  r = run("--log-level info assets", "PORTRAIT3D_LOG_LEVEL=loud");
+  EXPECT_EQ(r.status, 0) << r.output;
+  r = run("assets", "PORTRAIT3D_THREADS=1 PORTRAIT3D_LOG_LEVEL=warn");
+  EXPECT_EQ(r.status, 0) << r.output;
+}
+
 TEST(Cli, InstalledAssetsVerify) {
   const ProcessResult r = run("assets");
   EXPECT_EQ(r.status, 0) << r.output;

@@ -40,13 +40,13 @@ TEST(JobStateTest, NamesRoundTripAndUnknownNamesNameTheField) {
 }
 
 TEST(ArtifactTest, OnlyTableNamesArePublished) {
-  for (const std::string ok : {"model.glb", "texture.png", "views.png", "result.json",
-                               "landmarks.json", "views/0.png", "views/17.png"}) {
+  for (const std::string ok : {"model.glb", "texture.png", "texture_content.png", "views.png",
+                               "result.json", "landmarks.json", "views/0.png", "views/17.png"}) {
     EXPECT_TRUE(is_artifact_name(ok)) << ok;
   }
   for (const std::string bad : {"", "../model.glb", "/model.glb", "model.glb/", "views/01.png",
                                 "views/a.png", "views/0.png/../../jobs.db", "views/../model.glb",
-                                "texture_content.png", "secret.txt", "views/1234.png"}) {
+                                "texture_photo.png", "secret.txt", "views/1234.png"}) {
     EXPECT_FALSE(is_artifact_name(bad)) << bad;
   }
   EXPECT_EQ(artifact_media_type("model.glb"), "model/gltf-binary");

@@ -124,7 +124,8 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   const auto validated = p3d::testing::run_process(
       "node " + std::string(P3D_SOURCE_DIR) + "/tests/node/gltf_validate.mjs " + model.string());
   EXPECT_EQ(validated.status, 0) << validated.output;
-  for (const std::string name : {"texture.png", "views.png", "result.json", "landmarks.json"}) {
+  for (const std::string name :
+       {"texture.png", "texture_content.png", "views.png", "result.json", "landmarks.json"}) {
     auto a = again.Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str());
     EXPECT_EQ(a->status, 200) << name;
   }
