@@ -3,8 +3,8 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
-#include <sstream>
 
+#include "pipeline/core/comma_list.h"
 #include "proto/error.h"
 
 namespace p3d::cli {
@@ -66,12 +66,7 @@ std::string Args::value_or(const std::string& flag, const std::string& fallback)
 }
 
 std::vector<std::string> Args::list_or(const std::string& flag, const std::string& fallback) const {
-  std::vector<std::string> items;
-  std::stringstream in(value_or(flag, fallback));
-  for (std::string item; std::getline(in, item, ',');) {
-    if (!item.empty()) items.push_back(item);
-  }
-  return items;
+  return core::split_comma_list(value_or(flag, fallback));
 }
 
 int Args::int_or(const std::string& flag, int fallback, int min, int max) const {

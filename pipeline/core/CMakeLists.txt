@@ -19,6 +19,7 @@ configure_file(asset_table.cc.in ${CMAKE_CURRENT_BINARY_DIR}/asset_table.cc @ONL
 
 add_library(p3d_core
   assets.cc
+  comma_list.cc
   ${CMAKE_CURRENT_BINARY_DIR}/asset_table.cc
   image_io.cc
   process_setup.cc

@@ -108,7 +108,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
       geo.mesh, geo.texture, style, geo.style.landmarks, tex_options, {}, nullptr);
   seconds["texture_ours"] = seconds_since(start);
 
-  cv::Mat flat_texture = geo.texture;  // stands in for the 2D result when it does not run
+  cv::Mat flat_texture;  // empty when the 2D baseline does not run
   if (with_2d) {
     stage("texture (2D STROTSS)");
     start = Clock::now();
@@ -126,9 +126,12 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   if (!style_reference) style_reference = scoring::artwork_style(style, geo.style.landmarks);
   std::array<std::vector<ResultView>, kMethodCount> views;
   views[kGeometryOnly] = pipeline::render_result_views(geo.mesh, geo.texture, scoring::kScoreSize);
-  views[kFlat] = pipeline::render_result_views(geo.mesh, flat_texture, scoring::kScoreSize);
+  if (with_2d) {
+    views[kFlat] = pipeline::render_result_views(geo.mesh, flat_texture, scoring::kScoreSize);
+  }
   views[kOurs] = pipeline::render_result_views(geo.mesh, ours.texture, scoring::kScoreSize);
   for (int m = 0; m < kMethodCount; ++m) {
+    if (views[m].empty()) continue;  // a method that did not run
     const ResultView& frontal = views[m].at(0);
     run.methods[m] = scoring::describe_render(frontal.image, frontal.coverage);
   }

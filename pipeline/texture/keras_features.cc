@@ -3,9 +3,9 @@
 // applications; every layer read here is checked to be frozen at load.
 
 #include <map>
-#include <sstream>
 
 #include "pipeline/core/assets.h"
+#include "pipeline/core/comma_list.h"
 #include "pipeline/texture/feature_net.h"
 #include "pipeline/tfjs/layers_model.h"
 #include "proto/error.h"
@@ -59,51 +59,55 @@ class KerasFeatures : public FeatureNet {
   std::shared_ptr<const tfjs::LayersModel> model_;
 };
 
-std::vector<std::string> split(const std::string& list) {
-  std::vector<std::string> out;
-  std::stringstream in(list);
-  for (std::string item; std::getline(in, item, ',');) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
+// NAME[-unit][:LAYER,LAYER,...] taken apart; `spec` is null for an unknown NAME.
+struct ParsedName {
+  const KerasSpec* spec = nullptr;
+  bool unit_input = false;
+  std::vector<std::string> layers;
+};
+
+ParsedName parse_name(const std::string& name) {
+  ParsedName parsed;
+  const size_t colon = name.find(':');
+  std::string base = name.substr(0, colon);
+  const std::string unit_suffix = "-unit";
+  parsed.unit_input =
+      base.size() > unit_suffix.size() &&
+      base.compare(base.size() - unit_suffix.size(), unit_suffix.size(), unit_suffix) == 0;
+  if (parsed.unit_input) base.resize(base.size() - unit_suffix.size());
+  const auto it = keras_specs().find(base);
+  if (it == keras_specs().end()) return parsed;
+  parsed.spec = &it->second;
+  parsed.layers = colon == std::string::npos ? it->second.layers
+                                             : core::split_comma_list(name.substr(colon + 1));
+  return parsed;
 }
 
 }  // namespace
 
 bool is_keras_feature_net(const std::string& name) {
-  const std::string base = name.substr(0, name.find_first_of("-:"));
-  return keras_specs().count(base) > 0;
+  return parse_name(name).spec != nullptr;
 }
 
 std::unique_ptr<FeatureNet> load_keras_features(const std::string& name) {
-  // NAME[-unit][:LAYER,LAYER,...]
-  const size_t colon = name.find(':');
-  std::string base = name.substr(0, colon);
-  const std::string unit_suffix = "-unit";
-  const bool unit =
-      base.size() > unit_suffix.size() &&
-      base.compare(base.size() - unit_suffix.size(), unit_suffix.size(), unit_suffix) == 0;
-  if (unit) base.resize(base.size() - unit_suffix.size());
-  const auto it = keras_specs().find(base);
-  if (it == keras_specs().end()) {
+  const ParsedName parsed = parse_name(name);
+  if (!parsed.spec) {
     throw Error(ErrorCode::kInvalidArgument,
                 "feature network '" + name + "' is unknown (inception_v3, mobilenet_v2)");
   }
-  const std::vector<std::string> layers =
-      colon == std::string::npos ? it->second.layers : split(name.substr(colon + 1));
-  if (layers.empty()) {
+  if (parsed.layers.empty()) {
     throw Error(ErrorCode::kInvalidArgument, "feature network '" + name + "': no layers named");
   }
-  core::asset_path(it->second.asset + "_bin");  // verifies the checksum
-  auto model = tfjs::LayersModel::load(core::asset_path(it->second.asset + "_json"));
-  for (const std::string& layer : layers) {
+  core::asset_path(parsed.spec->asset + "_bin");  // verifies the checksum
+  auto model = tfjs::LayersModel::load(core::asset_path(parsed.spec->asset + "_json"));
+  for (const std::string& layer : parsed.layers) {
     if (!model->frozen(layer)) {
       throw Error(ErrorCode::kInvalidArgument,
                   "feature network '" + name + "': layer " + layer +
                       " was retrained by nsfwjs (not an ImageNet layer); use a frozen one");
     }
   }
-  return std::make_unique<KerasFeatures>(name, layers, unit, std::move(model));
+  return std::make_unique<KerasFeatures>(name, parsed.layers, parsed.unit_input, std::move(model));
 }
 
 }  // namespace p3d::texture

@@ -53,18 +53,24 @@ ViewSampler flat_view_sampler(const render::Mesh& mesh, int size) {
   return make_view_sampler(uv, buffers.coverage);
 }
 
+namespace {
+
+// Lengths of the lookup's steps from each fully covered pixel to its neighbour along `dim`
+// (0 = down, 1 = across) where that neighbour is fully covered too; grid units.
+torch::Tensor lookup_steps(const torch::Tensor& grid, const torch::Tensor& inside, int64_t dim) {
+  const int64_t n = grid.size(dim) - 1;
+  return (grid.narrow(dim, 1, n) - grid.narrow(dim, 0, n))
+      .norm(2, -1)
+      .index({inside.narrow(dim, 1, n) & inside.narrow(dim, 0, n)});
+}
+
+}  // namespace
+
 double texels_per_pixel(const ViewSampler& view, int64_t texture_size) {
-  using torch::indexing::Slice;
   const torch::Tensor grid = view.grid[0];  // [H, W, 2], [-1, 1] spans the texture
   const torch::Tensor inside = view.coverage[0][0] > 0.999f;
-  const torch::Tensor across =
-      (grid.index({Slice(), Slice(1)}) - grid.index({Slice(), Slice(0, -1)}))
-          .norm(2, -1)
-          .index({inside.index({Slice(), Slice(1)}) & inside.index({Slice(), Slice(0, -1)})});
-  const torch::Tensor down = (grid.index({Slice(1)}) - grid.index({Slice(0, -1)}))
-                                 .norm(2, -1)
-                                 .index({inside.index({Slice(1)}) & inside.index({Slice(0, -1)})});
-  const torch::Tensor steps = torch::cat({across, down});
+  const torch::Tensor steps =
+      torch::cat({lookup_steps(grid, inside, 0), lookup_steps(grid, inside, 1)});
   if (steps.numel() == 0) {
     throw Error(ErrorCode::kInvalidArgument, "texels_per_pixel: the view shows no mesh");
   }

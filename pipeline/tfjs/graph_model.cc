@@ -706,18 +706,7 @@ GraphModel::~GraphModel() = default;
 
 std::shared_ptr<const GraphModel> GraphModel::load(const std::filesystem::path& model_json) {
   const std::string file = model_json.string();
-  std::ifstream in(model_json);
-  if (!in) {
-    throw Error(ErrorCode::kAssetMissing,
-                "tfjs model: cannot read " + file + " (run deploy/install_assets.sh)");
-  }
-  Json root;
-  try {
-    root = Json::parse(in);
-  } catch (const Json::exception& e) {
-    throw Error(ErrorCode::kAssetMissing,
-                "tfjs model: " + file + " is not valid JSON: " + e.what());
-  }
+  const Json root = read_model_json(model_json);
   torch::NoGradGuard no_grad;
   auto model = std::make_shared<GraphModel>();
   try {

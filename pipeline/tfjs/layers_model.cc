@@ -1,7 +1,6 @@
 #include "pipeline/tfjs/layers_model.h"
 
 #include <array>
-#include <fstream>
 #include <functional>
 #include <limits>
 
@@ -235,19 +234,18 @@ LayersModel::~LayersModel() = default;
 
 std::shared_ptr<const LayersModel> LayersModel::load(const std::filesystem::path& model_json) {
   const std::string file = model_json.string();
-  std::ifstream in(model_json);
-  if (!in) fail_model("cannot read " + file + " (run deploy/install_assets.sh)");
+  const Json root = read_model_json(model_json);
   torch::NoGradGuard no_grad;
   auto model = std::make_shared<LayersModel>();
   try {
-    const Json root = Json::parse(in);
     const Json& config = root.at("modelTopology").at("model_config");
     if (config.at("class_name") != "Model" && config.at("class_name") != "Functional") {
       fail_model(file + ": not a Keras functional model");
     }
     const WeightTable weights(read_weights(root.at("weightsManifest"), model_json.parent_path()));
     const Json& layers = config.at("config").at("layers");
-    std::vector<int> consumers(layers.size(), 0);
+    // First the graph: names, inputs, and who reads each layer.
+    std::vector<std::vector<int>> consumers(layers.size());
     for (const Json& l : layers) {
       auto layer = std::make_unique<Layer>();
       layer->name = l.at("name").get<std::string>();
@@ -263,35 +261,42 @@ std::shared_ptr<const LayersModel> LayersModel::load(const std::filesystem::path
             fail_model(file + ": layer '" + layer->name + "' comes before its input");
           }
           layer->inputs.push_back(it->second);
-          ++consumers[it->second];
+          consumers[it->second].push_back(static_cast<int>(model->layers_.size()));
         }
       }
-      if (layer->type != "InputLayer") {
-        if (layer->inputs.empty()) fail_model(file + ": layer '" + layer->name + "' has no input");
-        layer->fn = make_layer(layer->type, c, layer->name, weights, layer->unsupported);
+      if (layer->type != "InputLayer" && layer->inputs.empty()) {
+        fail_model(file + ": layer '" + layer->name + "' has no input");
       }
       model->index_[layer->name] = static_cast<int>(model->layers_.size());
       model->layers_.push_back(std::move(layer));
     }
-    // A batch norm right after a convolution that feeds nothing else folds into it: one
-    // convolution instead of a convolution and an elementwise pass, forward and backward.
+    // Then the executors. A convolution without activation whose one reader is a batch norm
+    // folds into it: one convolution instead of a convolution and an elementwise pass, forward
+    // and backward.
     for (size_t i = 0; i < layers.size(); ++i) {
-      Layer& bn = *model->layers_[i];
-      if (bn.type != "BatchNormalization" || bn.inputs.size() != 1) continue;
-      Layer& conv_layer = *model->layers_[bn.inputs[0]];
-      if (consumers[bn.inputs[0]] != 1 ||
-          (conv_layer.type != "Conv2D" && conv_layer.type != "DepthwiseConv2D")) {
+      Layer& layer = *model->layers_[i];
+      const Json& c = layers[i].at("config");
+      const bool conv = layer.type == "Conv2D" || layer.type == "DepthwiseConv2D";
+      if (conv && consumers[i].size() == 1 && c.value("activation", "linear") == "linear" &&
+          model->layers_[consumers[i][0]]->type == "BatchNormalization") {
+        layer.folded_into = model->layers_[consumers[i][0]]->name;
         continue;
       }
-      Conv conv =
-          make_conv(layers[bn.inputs[0]].at("config"), conv_layer.name, conv_layer.type, weights);
-      if (layers[bn.inputs[0]]["config"].value("activation", "linear") != "linear") continue;
-      const auto [scale, shift] = batch_norm_affine(layers[i].at("config"), bn.name, weights);
-      conv.weight = (conv.weight * scale.view({-1, 1, 1, 1})).contiguous();
-      conv.bias = conv.bias.defined() ? conv.bias * scale + shift : shift;
-      bn.inputs = conv_layer.inputs;
-      bn.fn = [conv](const Tensors& in) { return conv(in[0]); };
-      conv_layer.folded_into = bn.name;
+      if (layer.type == "BatchNormalization" &&
+          !model->layers_[layer.inputs[0]]->folded_into.empty()) {
+        const Layer& source = *model->layers_[layer.inputs[0]];
+        Conv folded =
+            make_conv(layers[layer.inputs[0]].at("config"), source.name, source.type, weights);
+        const auto [scale, shift] = batch_norm_affine(c, layer.name, weights);
+        folded.weight = (folded.weight * scale.view({-1, 1, 1, 1})).contiguous();
+        folded.bias = folded.bias.defined() ? folded.bias * scale + shift : shift;
+        layer.inputs = source.inputs;
+        layer.fn = [folded](const Tensors& in) { return folded(in[0]); };
+        continue;
+      }
+      if (layer.type != "InputLayer") {
+        layer.fn = make_layer(layer.type, c, layer.name, weights, layer.unsupported);
+      }
     }
   } catch (const Json::exception& e) {
     fail_model(file + " is malformed: " + e.what());

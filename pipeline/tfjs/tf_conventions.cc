@@ -31,6 +31,16 @@ void same_pad(int64_t in, int64_t k, int64_t s, int64_t d, int64_t& before, int6
   after = total - before;
 }
 
+nlohmann::json read_model_json(const std::filesystem::path& model_json) {
+  std::ifstream in(model_json);
+  if (!in) fail_model("cannot read " + model_json.string() + " (run deploy/install_assets.sh)");
+  try {
+    return Json::parse(in);
+  } catch (const Json::exception& e) {
+    fail_model(model_json.string() + " is not valid JSON: " + e.what());
+  }
+}
+
 namespace {
 
 // A weight's element count from its manifest shape.

@@ -25,6 +25,10 @@ torch::ScalarType dtype_of(const std::string& tf_type, const std::string& where)
 // (bottom/right), unlike torch's symmetric padding.
 void same_pad(int64_t in, int64_t k, int64_t s, int64_t d, int64_t& before, int64_t& after);
 
+// A model.json parsed. Throws p3d::Error(kAssetMissing) naming the file when it cannot be read
+// or is not JSON.
+nlohmann::json read_model_json(const std::filesystem::path& model_json);
+
 // Every weight of a tfjs weightsManifest, read from the shard files under `dir`: name ->
 // tensor (float32, int32 or bool), dequantised (float16, uint8 and uint16 affine) as tfjs does.
 std::map<std::string, torch::Tensor> read_weights(const nlohmann::json& manifest,

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "pipeline/core/assets.h"
+#include "pipeline/core/comma_list.h"
 #include "pipeline/core/sha256.h"
 #include "proto/error.h"
 
@@ -276,11 +277,7 @@ std::vector<LandmarkSample> read_landmark_sources(const std::vector<fs::path>& p
 
 std::vector<fs::path> split_path_list(const std::string& comma_separated) {
   std::vector<fs::path> paths;
-  std::stringstream stream(comma_separated);
-  std::string item;
-  while (std::getline(stream, item, ',')) {
-    if (!item.empty()) paths.emplace_back(item);
-  }
+  for (const std::string& item : core::split_comma_list(comma_separated)) paths.emplace_back(item);
   return paths;
 }
 

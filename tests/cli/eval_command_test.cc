@@ -167,6 +167,23 @@ TEST_F(EvalCommand, ScoresEveryPairRecordsFailuresAndDrawsStrips) {
           << method << " " << part;
     }
   }
+
+  // --no-2d leaves the baseline out everywhere and changes nothing else.
+  const fs::path no2d = root_ / "no2d";
+  const ProcessResult r3 =
+      p3d::testing::run_portrait3d("eval" + dirs() + " --out " + no2d.string() + " --preset fast" +
+                                       kTiny + " --pair grace_hopper:messi5.jpg --no-2d",
+                                   kEnv);
+  ASSERT_EQ(r3.status, 0) << r3.output;
+  EXPECT_EQ(r3.output.find("2D STROTSS"), std::string::npos) << r3.output;
+  const json third = read_json(no2d / "eval.json");
+  EXPECT_FALSE(third["summary"].contains("strotss_2d"));
+  const json& methods = third["pairs"][0]["methods"];
+  EXPECT_FALSE(methods.contains("strotss_2d"));
+  EXPECT_DOUBLE_EQ(methods["ours"]["style"]["similarity"].get<double>(),
+                   first["methods"]["ours"]["style"]["similarity"].get<double>());
+  EXPECT_LT(cv::imread((no2d / "pairs" / "grace_hopper__messi5.png").string()).cols,
+            cv::imread((again / "pairs" / "grace_hopper__messi5.png").string()).cols);
 }
 
 }  // namespace

@@ -14,12 +14,12 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "pipeline/core/assets.h"
+#include "pipeline/core/comma_list.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/tfjs/graph_model.h"
 #include "pipeline/tfjs/layers_model.h"
@@ -63,8 +63,7 @@ int main(int argc, char** argv) {
       graph = p3d::tfjs::GraphModel::load(model_json);
     } else {
       layers = p3d::tfjs::LayersModel::load(model_json);
-      std::stringstream list(spec.substr(at + 1));
-      for (std::string name; std::getline(list, name, ',');) layer_names.push_back(name);
+      layer_names = p3d::core::split_comma_list(spec.substr(at + 1));
     }
     for (int arg = 6; arg < argc; ++arg) {
       const std::filesystem::path out_dir =
