@@ -46,6 +46,8 @@ int run_serve(Args& args) {
       server::load_config([&](const std::string& f) { return args.value(f); });
   config.size_for_machine(core::available_cores());
   server::use_json_logs();
+  // Libraries' own stderr text (libpng's warnings...) joins the JSON log instead of breaking it.
+  server::StderrToLog stderr_to_log;
 
   // SIGTERM and SIGINT are taken by sigwait below: block them before any thread exists, so
   // every thread inherits the mask and none dies of them.
@@ -66,6 +68,7 @@ int run_serve(Args& args) {
   if (!service.shutdown()) {
     // A job ignored its cancel flag; its state is in the store and the next start recovers it.
     spdlog::warn("a job did not stop; exiting without waiting for it");
+    stderr_to_log.stop();
     std::_Exit(0);
   }
   return 0;

@@ -2,7 +2,7 @@
 // job with the fast preset (reduced further for CI), follow its events, kill -9 the server
 // while the job runs, start it again on the same data dir, see the job re-run (its documented
 // fate) and succeed, download model.glb, validate it with the Khronos validator, and stop the
-// server with SIGTERM.
+// server with SIGTERM. And: libpng's own stderr warnings arrive in the JSON log.
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -64,6 +64,73 @@ ServeProcess serve(const fs::path& data_dir, const fs::path& log_file) {
     if (waitpid(p.pid, nullptr, WNOHANG) == p.pid) break;
   }
   return p;
+}
+
+// Every line of the log is a JSON object; returns them.
+std::vector<nlohmann::json> json_lines(const std::string& log) {
+  std::vector<nlohmann::json> lines;
+  std::istringstream in(log);
+  std::string line;
+  while (std::getline(in, line)) {
+    lines.push_back(nlohmann::json::parse(line, nullptr, false));
+    EXPECT_TRUE(lines.back().is_object()) << line;
+  }
+  return lines;
+}
+
+uint32_t crc32(const std::string& bytes) {
+  uint32_t c = 0xffffffffu;
+  for (const unsigned char b : bytes) {
+    c ^= b;
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xedb88320u & (0u - (c & 1)));
+  }
+  return ~c;
+}
+
+std::string big_endian(uint32_t v) {
+  return {char(v >> 24), char(v >> 16), char(v >> 8), char(v)};
+}
+
+// A PNG whose iCCP chunk holds a 4-byte "profile" (zlib, one stored block): libpng decodes the
+// image and warns "libpng warning: iCCP: too short" on stderr itself.
+std::string png_with_bad_icc_profile() {
+  const std::string png = p3d::testing::test_image(128, 128, ".png");
+  const std::string data = std::string("bad profile\0\0", 13) + std::string(
+                                                                    "\x78\x01\x01\x04\x00\xfb\xff"
+                                                                    "abcd\x03\xd8\x01\x8b",
+                                                                    15);
+  const std::string chunk =
+      big_endian(uint32_t(data.size())) + "iCCP" + data + big_endian(crc32("iCCP" + data));
+  return png.substr(0, 33) + chunk + png.substr(33);  // right after the 8-byte signature + IHDR
+}
+
+TEST(ServerEndToEndTest, LibraryStderrWarningsAreJsonLogLines) {
+  testing::TempDir dir;
+  const fs::path log = dir.path() / "serve.log";
+  ServeProcess server = serve(dir.path() / "data", log);
+  ASSERT_GT(server.port, 0) << server.log;
+  httplib::Client client("127.0.0.1", server.port);
+  const std::string png = png_with_bad_icc_profile();
+  auto res = client.Post("/v1/jobs", job_form(R"({"preset": "fast"})", png, png));
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 202) << res->body;  // decoded at submission, with libpng's warnings
+  const auto job = wait_finished(client, body_of(res)["id"], 1500);
+  EXPECT_EQ(job["state"], "failed") << job.dump();  // a gradient has no face
+  kill(server.pid, SIGTERM);
+  int status = 0;
+  waitpid(server.pid, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+
+  int warnings = 0;
+  for (const auto& line : json_lines(read_all(log))) {
+    if (!line.is_object() || line.value("msg", "").find("iCCP") == std::string::npos) continue;
+    ++warnings;
+    EXPECT_EQ(line["level"], "warning") << line;
+    EXPECT_EQ(line["library"], "libpng") << line;
+    EXPECT_EQ(line["stream"], "stderr") << line;
+    EXPECT_EQ(line["msg"].get<std::string>().rfind("libpng warning: iCCP: ", 0), 0) << line;
+  }
+  EXPECT_GE(warnings, 2) << read_all(log);  // content and style, at least
 }
 
 TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
@@ -129,17 +196,11 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
     auto a = again.Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str());
     EXPECT_EQ(a->status, 200) << name;
   }
-  // Every log line is a JSON object (but for libpng's own warnings, which it writes to stderr
-  // itself); the job's lines carry its id.
-  std::istringstream lines(read_all(log));
-  std::string line;
+  // Every log line is a JSON object (libpng's own warnings about astronaut.png's ICC profile
+  // too); the job's lines carry its id.
   int with_id = 0;
-  while (std::getline(lines, line)) {
-    if (line.rfind("libpng warning: ", 0) == 0) continue;
-    const auto j = nlohmann::json::parse(line, nullptr, false);
-    ASSERT_TRUE(j.is_object()) << line;
-    with_id += j.value("job_id", "") == id;
-  }
+  for (const auto& j : json_lines(read_all(log)))
+    with_id += j.is_object() && j.value("job_id", "") == id;
   EXPECT_GT(with_id, 3);
 
   kill(second.pid, SIGTERM);

@@ -1,12 +1,18 @@
 // The HTTP service over real loopback HTTP, with the fake job function standing in for the
 // pipeline (tests/server/fake_job.h). The real pipeline runs in server_e2e_test.cc.
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
+#include <fstream>
+#include <map>
 #include <set>
 
 #include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/sinks/stdout_sinks.h>
 
 #include "server/config.h"
 #include "server/json_log.h"
@@ -112,6 +118,66 @@ TEST(ServerConfigTest, FlagsWinOverEnvironmentAndErrorsNameTheSetting) {
   sized.size_for_machine(2);
   EXPECT_EQ(sized.workers, 1);
   EXPECT_EQ(sized.worker_threads, 2);
+}
+
+TEST(JsonLogTest, StderrLineLibrary) {
+  EXPECT_EQ(stderr_line_library("libpng warning: iCCP: known incorrect sRGB profile"), "libpng");
+  EXPECT_EQ(stderr_line_library("libdc1394 error: Failed to initialize libdc1394"), "libdc1394");
+  EXPECT_EQ(stderr_line_library("OpenCV warning: x"), "OpenCV");
+  EXPECT_EQ(stderr_line_library("libgomp: Invalid value"), "libgomp");
+  EXPECT_EQ(stderr_line_library("Warning: something"), "");
+  EXPECT_EQ(stderr_line_library("[W NNPACK.cpp:80] Could not initialize NNPACK"), "");
+  EXPECT_EQ(stderr_line_library("iCCP: too short"), "");
+}
+
+// Text written straight to fd 2 becomes JSON lines of the log, which itself still reaches the
+// original stderr (here a file); after the scope fd 2 is that file again.
+TEST(JsonLogTest, StderrTextBecomesJsonLines) {
+  testing::TempDir dir;
+  const std::filesystem::path file = dir.path() / "stderr";
+  std::fflush(stderr);
+  const int original = dup(STDERR_FILENO);
+  const int fd = open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  ASSERT_GE(fd, 0);
+  dup2(fd, STDERR_FILENO);
+  close(fd);
+  auto previous = spdlog::default_logger();
+  spdlog::set_default_logger(std::make_shared<spdlog::logger>(
+      "stderr-test", std::make_shared<spdlog::sinks::stderr_sink_mt>()));
+  {
+    StderrToLog capture;
+    spdlog::info("logged");
+    std::fprintf(stderr, "libpng warning: iCCP: too short\n\n");
+    std::fputs("  \nno newline at the end", stderr);
+  }
+  std::fputs("after\n", stderr);
+  std::fflush(stderr);
+  spdlog::set_default_logger(previous);
+  dup2(original, STDERR_FILENO);
+  close(original);
+
+  std::ifstream in(file);
+  std::string line;
+  std::map<std::string, json> by_msg;
+  std::vector<std::string> raw;
+  while (std::getline(in, line)) {
+    const json j = json::parse(line, nullptr, false);
+    if (j.is_object()) {
+      by_msg[j.value("msg", "")] = j;
+    } else {
+      raw.push_back(line);
+    }
+  }
+  EXPECT_EQ(raw, std::vector<std::string>{"after"});
+  ASSERT_EQ(by_msg.size(), 3u);
+  EXPECT_EQ(by_msg["logged"]["level"], "info");
+  EXPECT_FALSE(by_msg["logged"].contains("stream"));
+  const json& png = by_msg["libpng warning: iCCP: too short"];
+  EXPECT_EQ(png["level"], "warning");
+  EXPECT_EQ(png["library"], "libpng");
+  EXPECT_EQ(png["stream"], "stderr");
+  EXPECT_EQ(by_msg["no newline at the end"]["stream"], "stderr");
+  EXPECT_FALSE(by_msg["no newline at the end"].contains("library"));
 }
 
 TEST(JsonLogTest, LinesAreJsonObjectsWithTheJobId) {
