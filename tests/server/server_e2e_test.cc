@@ -155,13 +155,31 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   ASSERT_EQ(res->status, 202) << res->body;
   const std::string id = body_of(res)["id"];
 
-  // Follow the events until the job is running, then kill the server without warning.
+  // Follow the events until the job is in its texture stage, then kill the server without
+  // warning. Not merely "running": the server reports a job as running as soon as a worker takes
+  // it, before the store records the attempt, and a kill in that gap leaves a queued job whose
+  // re-run is attempt 1. An event with attempts 1 was read from the store after the attempt was
+  // recorded. Stage "texture" first shows after iteration 1 of 8 (every iteration reports, and
+  // the stream writes each change it wakes to), so 7 iterations, the final scores and the export
+  // (seconds of work) are still ahead, against microseconds from reading the event to kill().
   std::string stream;
+  size_t parsed = 0;
+  nlohmann::json last;
+  const auto in_texture = [](const nlohmann::json& job) {
+    return job.value("state", "") == "running" && job.value("attempts", 0) == 1 &&
+           job.value("stage", "") == "texture";
+  };
   client.Get(("/v1/jobs/" + id + "/events").c_str(), [&](const char* data, size_t n) {
     stream.append(data, n);
-    return stream.find("\"state\":\"running\"") == std::string::npos;
+    for (size_t end; (end = stream.find("\n\n", parsed)) != std::string::npos; parsed = end + 2) {
+      const size_t at = stream.find("data: ", parsed);
+      if (at < end)
+        last = nlohmann::json::parse(stream.substr(at + 6, end - at - 6), nullptr, false);
+      if (in_texture(last)) return false;
+    }
+    return true;
   });
-  ASSERT_NE(stream.find("\"state\":\"running\""), std::string::npos) << stream;
+  ASSERT_TRUE(in_texture(last)) << stream;
   kill(first.pid, SIGKILL);
   waitpid(first.pid, nullptr, 0);
 
@@ -180,6 +198,8 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   const auto job = wait_finished(again, id, 3000);
   ASSERT_EQ(job["state"], "succeeded") << job.dump() << "\n" << read_all(log);
   EXPECT_EQ(job["attempts"], 2);
+  EXPECT_NE(second.log.find("interrupted job requeued after attempt 1"), std::string::npos)
+      << second.log;
   EXPECT_TRUE(job["stage_seconds"].contains("texture"));
 
   auto glb = again.Get(("/v1/jobs/" + id + "/artifacts/model.glb").c_str());
