@@ -11,6 +11,22 @@ endif()
 add_compile_options(-Wall -Wextra)
 
 option(P3D_BUILD_TESTS "Build the test suite" ON)
+# Hardening builds (deploy/test.sh --sanitize, deploy/fuzz.sh): every file of ours compiled with
+# AddressSanitizer + UndefinedBehaviorSanitizer; P3D_FUZZ (clang) adds libFuzzer's coverage
+# instrumentation and builds the fuzz targets of tests/fuzz/ as fuzzers.
+option(P3D_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(P3D_FUZZ "Build tests/fuzz targets as libFuzzer fuzzers (clang)" OFF)
+if(P3D_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(P3D_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "P3D_FUZZ needs clang (CXX=clang++-14)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 # All dependencies come from Debian packages (deploy/packages.txt).
 find_package(Torch REQUIRED)

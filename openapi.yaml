@@ -142,11 +142,13 @@ paths:
         required: true
         schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json]}
       - $ref: '#/components/parameters/IfNoneMatch'
+      - $ref: '#/components/parameters/Range'
     get:
       operationId: getArtifact
       summary: Download an artifact of a succeeded job
       responses:
         '200': {$ref: '#/components/responses/Artifact'}
+        '206': {$ref: '#/components/responses/PartialArtifact'}
         '304': {$ref: '#/components/responses/NotModified'}
         '401': {$ref: '#/components/responses/Problem'}
         '404': {$ref: '#/components/responses/Problem'}
@@ -159,11 +161,13 @@ paths:
         description: A rendered view, e.g. 0.png.
         schema: {type: string, pattern: '^(0|[1-9][0-9]{0,2})\.png$'}
       - $ref: '#/components/parameters/IfNoneMatch'
+      - $ref: '#/components/parameters/Range'
     get:
       operationId: getView
       summary: Download one rendered view of a succeeded job
       responses:
         '200': {$ref: '#/components/responses/Artifact'}
+        '206': {$ref: '#/components/responses/PartialArtifact'}
         '304': {$ref: '#/components/responses/NotModified'}
         '401': {$ref: '#/components/responses/Problem'}
         '404': {$ref: '#/components/responses/Problem'}
@@ -229,6 +233,12 @@ components:
       required: false
       description: An ETag from an earlier download; a match answers 304.
       schema: {type: string}
+    Range:
+      name: Range
+      in: header
+      required: false
+      description: Byte ranges of an artifact (e.g. to resume a download); answered 206. Problems are always sent whole.
+      schema: {type: string, example: 'bytes=0-1023'}
   responses:
     Problem:
       description: An error; see code.
@@ -239,6 +249,18 @@ components:
       description: The file; its ETag is its content hash.
       headers:
         ETag: {required: true, schema: {type: string}}
+      content:
+        model/gltf-binary:
+          schema: {type: string, contentMediaType: model/gltf-binary}
+        image/png:
+          schema: {type: string, contentMediaType: image/png}
+        application/json:
+          schema: {}
+    PartialArtifact:
+      description: The requested bytes of the file (Range).
+      headers:
+        ETag: {required: true, schema: {type: string}}
+        Content-Range: {required: true, schema: {type: string}}
       content:
         model/gltf-binary:
           schema: {type: string, contentMediaType: model/gltf-binary}
@@ -293,7 +315,7 @@ components:
       additionalProperties: false
       required: [name, href, media_type, size, etag]
       properties:
-        name: {type: string, pattern: '^(model\.glb|texture\.png|views\.png|result\.json|landmarks\.json|views/(0|[1-9][0-9]{0,2})\.png)$'}
+        name: {type: string, pattern: '^(model\.glb|texture\.png|texture_content\.png|views\.png|result\.json|landmarks\.json|views/(0|[1-9][0-9]{0,2})\.png)$'}
         href: {type: string}
         media_type: {type: string, enum: [model/gltf-binary, image/png, application/json]}
         size: {type: integer, minimum: 0}

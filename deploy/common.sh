@@ -17,3 +17,13 @@ table_rows() { grep -v -e '^#' -e '^[[:space:]]*$' "$1"; }
 
 # sha256_ok FILE SHA: true when FILE exists and has checksum SHA.
 sha256_ok() { [ -f "$1" ] && [ "$(sha256sum "$1" | cut -d' ' -f1)" = "$2" ]; }
+
+# The hardening build (clang, ASan + UBSan, libFuzzer instrumentation) of deploy/test.sh
+# --sanitize and deploy/fuzz.sh: only the model-free tests and the fuzz targets are built.
+P3D_SANITIZE_BUILD_DIR=${PORTRAIT3D_SANITIZE_BUILD_DIR:-$P3D_ROOT/build-sanitize}
+build_sanitized() {
+  CC=clang-14 CXX=clang++-14 cmake -S "$P3D_ROOT" -B "$P3D_SANITIZE_BUILD_DIR" \
+    -DCMAKE_BUILD_TYPE=RelWithDebInfo -DP3D_SANITIZE=ON -DP3D_FUZZ=ON >/dev/null
+  log "building the sanitizer + fuzzer targets in $P3D_SANITIZE_BUILD_DIR"
+  cmake --build "$P3D_SANITIZE_BUILD_DIR" -j "${PORTRAIT3D_BUILD_JOBS:-2}" --target sanitize_tests
+}

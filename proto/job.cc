@@ -1,5 +1,7 @@
 #include "proto/job.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <set>
 
@@ -67,7 +69,16 @@ JobParams parse_job_params(const json& j) {
       "iterations",  "view_size", "texture_size", "content_landmarks", "style_landmarks",
       "content_box", "style_box"};
   for (const auto& item : j.items()) {
-    if (!known.count(item.key())) bad(item.key(), "unknown parameter");
+    const std::string& key = item.key();
+    if (known.count(key)) continue;
+    const bool plain = !key.empty() && key.size() <= 64 &&
+                       std::all_of(key.begin(), key.end(),
+                                   [](char c) { return std::isalnum(uint8_t(c)) || c == '_'; });
+    // A key that cannot name a field is quoted (escaped) in the message instead.
+    if (!plain)
+      bad("params",
+          "unknown parameter " + json(key).dump(-1, ' ', false, json::error_handler_t::replace));
+    bad(key, "unknown parameter");
   }
   if (j.contains("preset")) {
     const json& v = j["preset"];

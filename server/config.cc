@@ -4,6 +4,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "pipeline/core/image_io.h"
 #include "proto/error.h"
 
 namespace p3d::server {
@@ -123,6 +124,14 @@ double parse_duration(const std::string& text, const std::string& name) {
     bad(name, "'" + text + "' is not a duration such as 30s, 15m, 2h or 7d");
   }
   return v * scale;
+}
+
+core::ImageLimits upload_image_limits(const ServerConfig& config) {
+  core::ImageLimits limits;
+  limits.max_bytes = size_t(config.max_upload_bytes);
+  limits.max_pixels = config.max_pixels;
+  limits.min_side = config.min_image_side;
+  return limits;
 }
 
 const std::vector<Setting>& server_settings() {

@@ -9,6 +9,10 @@
 #include <string>
 #include <vector>
 
+namespace p3d::core {
+struct ImageLimits;
+}
+
 namespace p3d::server {
 
 struct ServerConfig {
@@ -33,6 +37,9 @@ struct ServerConfig {
   // Resolves the 0 defaults for a machine with `cores` cores.
   void size_for_machine(int cores);
 };
+
+// The limits every uploaded image is checked against (pipeline/core/image_io.h).
+core::ImageLimits upload_image_limits(const ServerConfig& config);
 
 struct Setting {
   std::string flag;   // without "--"

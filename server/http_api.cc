@@ -58,9 +58,17 @@ bool origin_allowed(const ApiContext& ctx, const std::string& origin) {
                              std::find(allowed.begin(), allowed.end(), origin) != allowed.end());
 }
 
+// httplib applies a request's Range to any body it sends, problems included, which left a
+// client with a cut JSON document under a 404. Problems are always sent whole: the Request is
+// httplib's own mutable object, handed to handlers as const.
+void send_whole_problem(const Request& req, Response& res, const Error& error) {
+  const_cast<Request&>(req).ranges.clear();
+  send_problem(res, error);
+}
+
 void send_json(Response& res, int status, const json& body) {
   res.status = status;
-  res.set_content(body.dump(), kJson);
+  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), kJson);
 }
 
 std::string image_extension(core::ImageType type) {
@@ -77,13 +85,9 @@ UploadedImage read_image(const ApiContext& ctx, const Request& req, const std::s
                                                  " bytes; the limit is " +
                                                  std::to_string(ctx.config.max_upload_bytes));
   }
-  core::ImageLimits limits;
-  limits.max_bytes = size_t(ctx.config.max_upload_bytes);
-  limits.max_pixels = ctx.config.max_pixels;
-  limits.min_side = ctx.config.min_image_side;
   try {
     // Sniffs the type, checks the header's pixel count, then decodes to prove it is whole.
-    core::decode_image(bytes, part + " image", limits);
+    core::decode_image(bytes, part + " image", upload_image_limits(ctx.config));
   } catch (const Error& e) {
     throw Error(e.code(), part + ": " + e.what());
   }
@@ -228,7 +232,7 @@ void get_artifact(ApiContext& ctx, const Request& req, Response& res) {
     res.status = 304;
     return;
   }
-  res.status = 200;
+  res.status = req.ranges.empty() ? 200 : 206;  // httplib cuts the body to the range
   res.set_content(core::read_file_bytes(found->second, name), artifact_media_type(name));
 }
 
@@ -329,16 +333,17 @@ httplib::Server::HandlerResponse before_routing(ApiContext& ctx, const Request& 
     for (const std::string& key : ctx.config.api_keys) known |= same_key(token, key);
     if (!known) {
       res.set_header("WWW-Authenticate", "Bearer");
-      send_problem(res, Error(ErrorCode::kUnauthenticated,
-                              token.empty() ? "an API key is required (Authorization: Bearer KEY)"
-                                            : "the API key is not valid"));
+      send_whole_problem(req, res,
+                         Error(ErrorCode::kUnauthenticated,
+                               token.empty() ? "an API key is required (Authorization: Bearer KEY)"
+                                             : "the API key is not valid"));
       return httplib::Server::HandlerResponse::Handled;
     }
   }
   return httplib::Server::HandlerResponse::Unhandled;
 }
 
-void on_exception(ApiContext& ctx, Response& res, std::exception_ptr ep) {
+void on_exception(ApiContext& ctx, const Request& req, Response& res, std::exception_ptr ep) {
   try {
     std::rethrow_exception(ep);
   } catch (const Error& e) {
@@ -346,10 +351,10 @@ void on_exception(ApiContext& ctx, Response& res, std::exception_ptr ep) {
       res.set_header("Retry-After", std::to_string(ctx.runner.retry_after_seconds()));
     }
     if (e.code() == ErrorCode::kInternal) spdlog::error("request failed: {}", e.what());
-    send_problem(res, e);
+    send_whole_problem(req, res, e);
   } catch (const std::exception& e) {
     spdlog::error("request failed: {}", e.what());
-    send_problem(res, Error(ErrorCode::kInternal, "internal error"));
+    send_whole_problem(req, res, Error(ErrorCode::kInternal, "internal error"));
   }
 }
 
@@ -366,7 +371,7 @@ httplib::Server::HandlerResponse on_error(const ApiContext& ctx, const Request& 
     detail = "the request could not be handled (HTTP " + std::to_string(res.status) + ")";
   }
   const int status = res.status;
-  send_problem(res, Error(code, detail));
+  send_whole_problem(req, res, Error(code, detail));
   res.status = status;
   return httplib::Server::HandlerResponse::Handled;
 }
@@ -412,8 +417,9 @@ void register_routes(httplib::Server& http, ApiContext& ctx) {
   http.Get("/metrics", [&ctx](const Request&, Response& res) { metrics(ctx, res); });
   http.set_pre_routing_handler(
       [&ctx](const Request& req, Response& res) { return before_routing(ctx, req, res); });
-  http.set_exception_handler(
-      [&ctx](const Request&, Response& res, std::exception_ptr ep) { on_exception(ctx, res, ep); });
+  http.set_exception_handler([&ctx](const Request& req, Response& res, std::exception_ptr ep) {
+    on_exception(ctx, req, res, ep);
+  });
   http.set_error_handler(httplib::Server::HandlerWithResponse(
       [&ctx](const Request& req, Response& res) { return on_error(ctx, req, res); }));
   http.set_logger([&ctx](const Request& req, const Response& res) { log_request(ctx, req, res); });

@@ -48,7 +48,9 @@ Problem problem_of(const Error& error) {
 void send_problem(httplib::Response& res, const Error& error) {
   const Problem p = problem_of(error);
   res.status = p.status;
-  res.set_content(problem_to_json(p).dump(), "application/problem+json");
+  // The detail may quote client bytes (a path, a part name) that are not UTF-8.
+  res.set_content(problem_to_json(p).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),
+                  "application/problem+json");
 }
 
 }  // namespace p3d::server

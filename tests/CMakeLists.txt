@@ -7,16 +7,27 @@ if(NOT p3d_test_assets)
   set(p3d_test_assets ${PROJECT_SOURCE_DIR}/assets)
 endif()
 
-# p3d_add_test(NAME SOURCES... LIBS ...): one gtest executable, each case a ctest test.
+# The tests that need no models: the sanitizer build (deploy/test.sh --sanitize) builds this
+# target and runs `ctest -L sanitize`.
+add_custom_target(sanitize_tests)
+
+# p3d_add_test(NAME SOURCES... LIBS ... [SANITIZE]): one gtest executable, each case a ctest
+# test; SANITIZE puts it in the sanitizer build's set.
 function(p3d_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "SANITIZE" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     P3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}" P3D_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  set(labels "")
+  if(ARG_SANITIZE)
+    set(labels sanitize)
+    add_dependencies(sanitize_tests ${name})
+  endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT PORTRAIT3D_ASSETS_DIR=${p3d_test_assets})
+                       PROPERTIES ENVIRONMENT PORTRAIT3D_ASSETS_DIR=${p3d_test_assets}
+                                  LABELS "${labels}")
 endfunction()
 
 # tests/ mirrors the source tree; every folder with a CMakeLists.txt is picked up.

@@ -1,5 +1,5 @@
 # Tests of the HTTP service over real loopback HTTP.
-p3d_add_test(p3d_server_test
+p3d_add_test(p3d_server_test SANITIZE
   SOURCES server_test.cc
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
 
@@ -9,7 +9,7 @@ target_include_directories(p3d_server_child PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_server_child PRIVATE p3d_server p3d_core)
 set_target_properties(p3d_server_child PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
-p3d_add_test(p3d_server_restart_test
+p3d_add_test(p3d_server_restart_test SANITIZE
   SOURCES server_restart_test.cc
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_restart_test p3d_server_child)
@@ -22,7 +22,8 @@ if(P3D_NODE)
   add_test(NAME server_openapi
     COMMAND ${P3D_NODE} ${PROJECT_SOURCE_DIR}/tests/node/openapi_server_check.mjs
             ${PROJECT_SOURCE_DIR}/openapi.yaml $<TARGET_FILE:p3d_server_child>)
-  set_tests_properties(server_openapi PROPERTIES TIMEOUT 120)
+  set_tests_properties(server_openapi PROPERTIES TIMEOUT 120 LABELS sanitize)
+  add_dependencies(sanitize_tests p3d_server_child)
 endif()
 
 # The real `portrait3d serve` and the real pipeline (needs the portrait3d target built).

@@ -361,6 +361,38 @@ TEST_F(ServerTest, EveryBadInputGetsItsDocumentedStatus) {
   EXPECT_TRUE(body_of(client_->Get("/v1/jobs"))["jobs"].empty());
 }
 
+// Found by fuzz_http_request: a Range header cut problem bodies (a 404 answered with the first
+// 11 bytes of its JSON). Problems are whole; artifacts still come in parts.
+TEST_F(ServerTest, RangeAppliesToArtifactsButNeverCutsAProblem) {
+  start();
+  const httplib::Headers range = {{"Range", "bytes=0-10"}};
+  expect_problem(client_->Get("/nowhere", range), 404, "not_found");
+  expect_problem(client_->Get("/v1/jobs?limit=0", range), 422, "invalid_argument", "limit");
+  const std::string id = submit();
+  ASSERT_EQ(wait_finished(*client_, id)["state"], "succeeded");
+  const std::string artifacts = "/v1/jobs/" + id + "/artifacts/";
+  expect_problem(client_->Get((artifacts + "nothing.bin").c_str(), range), 404, "not_found");
+  auto part = client_->Get((artifacts + "model.glb").c_str(), range);
+  ASSERT_TRUE(part);
+  EXPECT_EQ(part->status, 206);
+  EXPECT_EQ(part->body, "glTF fake m") << part->get_header_value("Content-Range");
+}
+
+// Found by fuzz_routes: a problem quoting bytes that are not UTF-8 threw while being written and
+// ended the process. They are now replaced (U+FFFD) and the server goes on.
+TEST_F(ServerTest, ClientBytesThatAreNotUtf8AreQuotedAndTheServerGoesOn) {
+  start();
+  expect_problem(client_->Get("/%F8%09%09%F8"), 404, "not_found");
+  auto form = job_form();
+  form.push_back({"bad\xF8name", "1", "", ""});
+  expect_problem(client_->Post("/v1/jobs", form), 422, "invalid_argument");
+  const auto res = client_->Get("/%FF");
+  ASSERT_TRUE(res);
+  EXPECT_NE(body_of(res)["detail"].get<std::string>().find("\xEF\xBF\xBD"), std::string::npos)
+      << res->body;
+  EXPECT_EQ(client_->Get("/healthz")->status, 200);
+}
+
 TEST_F(ServerTest, IdempotencyKeyReturnsTheSameJob) {
   start();
   auto first = client_->Post("/v1/jobs", {{"Idempotency-Key", "abc-1"}}, job_form());
