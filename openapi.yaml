@@ -53,6 +53,7 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
+        '400': {$ref: '#/components/responses/Problem'}
         '401': {$ref: '#/components/responses/Problem'}
         '413': {$ref: '#/components/responses/Problem'}
         '415': {$ref: '#/components/responses/Problem'}
@@ -374,10 +375,12 @@ components:
         Stable codes. HTTP statuses: invalid_argument, invalid_image, no_face, face_too_small
         422; image_too_large, payload_too_large 413; unsupported_media_type 415;
         unauthenticated 401; not_found 404; queue_full 429; unavailable, asset_missing 503;
-        internal 500. canceled and interrupted appear only in a job's error.
+        internal 500; bad_request 400 (a request line, header or multipart body that cannot be
+        parsed; other statuses httplib answers by itself keep their own). canceled and
+        interrupted appear only in a job's error.
       enum: [invalid_argument, invalid_image, image_too_large, no_face, face_too_small,
              asset_missing, canceled, internal, not_found, unauthenticated, payload_too_large,
-             unsupported_media_type, queue_full, unavailable, interrupted]
+             unsupported_media_type, queue_full, unavailable, interrupted, bad_request]
     Problem:
       type: object
       description: RFC 9457 problem details.

@@ -34,6 +34,8 @@ const char* error_code_name(ErrorCode code) {
       return "unavailable";
     case ErrorCode::kInterrupted:
       return "interrupted";
+    case ErrorCode::kBadRequest:
+      return "bad_request";
   }
   return "internal";
 }

@@ -24,6 +24,7 @@ enum class ErrorCode {
   kQueueFull,             // the job queue is full; retry later
   kUnavailable,           // shutting down, not ready, or too many event streams
   kInterrupted,           // a job was interrupted by server restarts too often
+  kBadRequest,            // the HTTP request itself is malformed (httplib refused it)
 };
 
 // Stable snake_case name, e.g. "no_face".

@@ -61,9 +61,9 @@ bool origin_allowed(const ApiContext& ctx, const std::string& origin) {
 // httplib applies a request's Range to any body it sends, problems included, which left a
 // client with a cut JSON document under a 404. Problems are always sent whole: the Request is
 // httplib's own mutable object, handed to handlers as const.
-void send_whole_problem(const Request& req, Response& res, const Error& error) {
+void send_whole_problem(const Request& req, Response& res, const Error& error, int status = 0) {
   const_cast<Request&>(req).ranges.clear();
-  send_problem(res, error);
+  send_problem(res, error, status);
 }
 
 void send_json(Response& res, int status, const json& body) {
@@ -232,8 +232,14 @@ void get_artifact(ApiContext& ctx, const Request& req, Response& res) {
     res.status = 304;
     return;
   }
+  std::string bytes;
+  try {
+    bytes = core::read_file_bytes(found->second, name);
+  } catch (const Error&) {  // deleted or expired since the lookup; never show its path
+    throw Error(ErrorCode::kNotFound, "job " + id + " has no artifact '" + name + "' any more");
+  }
   res.status = req.ranges.empty() ? 200 : 206;  // httplib cuts the body to the range
-  res.set_content(core::read_file_bytes(found->second, name), artifact_media_type(name));
+  res.set_content(std::move(bytes), artifact_media_type(name));
 }
 
 // Server-Sent Events: the job resource on every change of state, stage or progress.
@@ -276,8 +282,10 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
                   "\ndata: " + job_to_json(*job).dump() + "\n\n";
           stream->last_key = key.str();
           stream->last_state = job_state_name(job->state);
-        } else if (Clock::now() - stream->last_write > std::chrono::seconds(15)) {
-          chunk = ": keep-alive\n\n";  // stops proxies from closing an idle stream
+        } else if (Clock::now() - stream->last_write >= std::chrono::seconds(2)) {
+          // Keeps proxies from closing an idle stream, and a write is how a client that has
+          // gone is noticed: its slot of --max-event-streams comes free within seconds.
+          chunk = ": keep-alive\n\n";
         }
         if (!chunk.empty()) {
           if (!sink.write(chunk.data(), chunk.size())) return false;
@@ -367,12 +375,14 @@ httplib::Server::HandlerResponse on_error(const ApiContext& ctx, const Request& 
   if (code == ErrorCode::kPayloadTooLarge) {
     detail = "the request body is over the limit of " +
              std::to_string(2 * ctx.config.max_upload_bytes + (1 << 20)) + " bytes";
+  } else if (res.status == 400) {
+    detail =
+        "the HTTP request is malformed: its request line, headers or multipart body could "
+        "not be parsed";
   } else if (code != ErrorCode::kNotFound) {
     detail = "the request could not be handled (HTTP " + std::to_string(res.status) + ")";
   }
-  const int status = res.status;
-  send_whole_problem(req, res, Error(code, detail));
-  res.status = status;
+  send_whole_problem(req, res, Error(code, detail), res.status);
   return httplib::Server::HandlerResponse::Handled;
 }
 

@@ -232,7 +232,9 @@ CancelOutcome JobRunner::cancel(const std::string& id, const std::optional<std::
       return CancelOutcome::kCancelRequested;
     }
   }
-  if (!is_terminal(record->state)) return CancelOutcome::kNotFound;
+  // Read again: the job may have finished since the first read.
+  const std::optional<JobRecord> finished = store_.get(id);
+  if (!finished || !is_terminal(finished->state)) return CancelOutcome::kNotFound;
   remove_job_files(id);
   store_.erase(id);
   std::lock_guard<std::mutex> lock(mutex_);

@@ -16,7 +16,7 @@ constexpr std::pair<ErrorCode, int> kStatuses[] = {
     {ErrorCode::kNotFound, 404},        {ErrorCode::kUnauthenticated, 401},
     {ErrorCode::kPayloadTooLarge, 413}, {ErrorCode::kUnsupportedMediaType, 415},
     {ErrorCode::kQueueFull, 429},       {ErrorCode::kUnavailable, 503},
-    {ErrorCode::kInterrupted, 500},
+    {ErrorCode::kInterrupted, 500},     {ErrorCode::kBadRequest, 400},
 };
 
 }  // namespace
@@ -34,7 +34,7 @@ ErrorCode error_code_for_status(int status) {
                       ErrorCode::kUnsupportedMediaType, ErrorCode::kUnavailable}) {
     if (http_status(c) == status) return c;
   }
-  return status < 500 ? ErrorCode::kInvalidArgument : ErrorCode::kInternal;
+  return status < 500 ? ErrorCode::kBadRequest : ErrorCode::kInternal;
 }
 
 Problem problem_of(const Error& error) {
@@ -45,8 +45,9 @@ Problem problem_of(const Error& error) {
   return p;
 }
 
-void send_problem(httplib::Response& res, const Error& error) {
-  const Problem p = problem_of(error);
+void send_problem(httplib::Response& res, const Error& error, int status) {
+  Problem p = problem_of(error);
+  if (status > 0) p.status = status;
   res.status = p.status;
   // The detail may quote client bytes (a path, a part name) that are not UTF-8.
   res.set_content(problem_to_json(p).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),

@@ -19,6 +19,7 @@ ErrorCode error_code_for_status(int status);
 
 // The problem for `error`; `field` is taken from a message of the form "field: ...".
 Problem problem_of(const Error& error);
-void send_problem(httplib::Response& res, const Error& error);
+// `status` > 0 replaces the code's own (httplib's refusals keep the status httplib chose).
+void send_problem(httplib::Response& res, const Error& error, int status = 0);
 
 }  // namespace p3d::server

@@ -25,29 +25,68 @@ uint32_t le24(std::string_view b, size_t at) {
   return le16(b, at) | uint32_t(uint8_t(b[at + 2])) << 16;
 }
 
-std::optional<ImageHeader> jpeg_header(std::string_view b) {
-  size_t at = 2;
-  while (at + 9 < b.size()) {
-    if (uint8_t(b[at]) != 0xFF) return std::nullopt;
+// One walk over a JPEG's segments and entropy-coded scans: the size from the first frame
+// header, and whether the data reaches its end-of-image marker intact. libjpeg only warns about
+// a truncated or garbled file and fills what is missing with grey, so decoding alone does not
+// prove an upload whole.
+struct JpegScan {
+  std::optional<ImageHeader> header;
+  bool complete = false;
+};
+
+JpegScan scan_jpeg(std::string_view b) {
+  JpegScan scan;
+  size_t at = 2;  // after SOI
+  bool in_scan = false;
+  while (at + 1 < b.size()) {
+    if (in_scan) {
+      // In a scan 0xFF is followed by 0x00 (a stuffed byte), a restart marker or fill bytes;
+      // any other marker ends the scan.
+      const size_t ff = b.find('\xFF', at);
+      if (ff == std::string_view::npos || ff + 1 >= b.size()) return scan;
+      const uint8_t next = uint8_t(b[ff + 1]);
+      if (next == 0x00 || (next >= 0xD0 && next <= 0xD7) || next == 0xFF) {
+        at = ff + (next == 0xFF ? 1 : 2);
+        continue;
+      }
+      in_scan = false;
+      at = ff;
+      continue;
+    }
+    if (uint8_t(b[at]) != 0xFF) return scan;
     const uint8_t marker = uint8_t(b[at + 1]);
     if (marker == 0xFF) {  // fill byte
       ++at;
       continue;
     }
+    if (marker == 0xD9) {
+      scan.complete = scan.header.has_value();
+      return scan;
+    }
+    if (marker < 0xC0 && marker != 0x01) return scan;  // reserved: not a JPEG marker
     if (marker == 0xD8 || (marker >= 0xD0 && marker <= 0xD7) || marker == 0x01) {
       at += 2;
       continue;
     }
+    if (at + 4 > b.size()) return scan;
     const size_t length = be16(b, at + 2);
+    if (length < 2 || at + 2 + length > b.size()) {
+      // A frame header may still be read from a file cut after it (the size check comes first).
+      if (!scan.header && at + 9 <= b.size() && marker >= 0xC0 && marker <= 0xCF &&
+          marker != 0xC4 && marker != 0xC8 && marker != 0xCC) {
+        scan.header = ImageHeader{ImageType::kJpeg, int(be16(b, at + 7)), int(be16(b, at + 5))};
+      }
+      return scan;
+    }
     const bool start_of_frame =
         marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
-    if (start_of_frame) {
-      return ImageHeader{ImageType::kJpeg, int(be16(b, at + 7)), int(be16(b, at + 5))};
+    if (start_of_frame && !scan.header && length >= 7) {
+      scan.header = ImageHeader{ImageType::kJpeg, int(be16(b, at + 7)), int(be16(b, at + 5))};
     }
-    if (length < 2) return std::nullopt;
     at += 2 + length;
+    if (marker == 0xDA) in_scan = true;  // SOS: its header, then entropy-coded data
   }
-  return std::nullopt;
+  return scan;
 }
 
 std::optional<ImageHeader> webp_header(std::string_view b) {
@@ -103,7 +142,7 @@ std::string image_mime_type(ImageType type) {
 std::optional<ImageHeader> read_image_header(std::string_view bytes) {
   switch (sniff_image_type(bytes)) {
     case ImageType::kJpeg:
-      return jpeg_header(bytes);
+      return scan_jpeg(bytes).header;
     case ImageType::kPng:
       if (bytes.size() < 24 || bytes.substr(12, 4) != "IHDR") return std::nullopt;
       return ImageHeader{ImageType::kPng, int(be32(bytes, 16)), int(be32(bytes, 20))};
@@ -142,6 +181,12 @@ cv::Mat decode_image(std::string_view bytes, const std::string& label, const Ima
                                               std::to_string(header->height) +
                                               "; each side must be at least " +
                                               std::to_string(limits.min_side) + " pixels");
+  }
+  if (header->type == ImageType::kJpeg && !scan_jpeg(bytes).complete) {
+    throw Error(ErrorCode::kInvalidImage,
+                label +
+                    " is truncated or corrupt (its JPEG data does not reach the end-of-image "
+                    "marker intact)");
   }
   const cv::Mat buffer(1, int(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
   cv::Mat image;

@@ -22,17 +22,8 @@ cleanup() {
 }
 trap cleanup EXIT
 
-"$exe" serve --port 0 --data-dir "$work/data" >"$work/serve.log" 2>&1 &
-server_pid=$!
-port=
-for _ in $(seq 1 600); do
-  port=$(grep -o 'listening on http://127.0.0.1:[0-9]*' "$work/serve.log" | grep -o '[0-9]*$' || true)
-  [ -n "$port" ] && break
-  kill -0 "$server_pid" 2>/dev/null || { cat "$work/serve.log" >&2; exit 1; }
-  sleep 0.1
-done
-[ -n "$port" ] || { echo "bench: server did not start" >&2; exit 1; }
-base=http://127.0.0.1:$port
+source "$root/server/bench/start_server.sh"
+start_server "$work/serve.log" --data-dir "$work/data"
 rss_kib() { awk -v f="$2" '$1 == f":" {print $2}' "/proc/$1/status"; }
 idle_rss=$(rss_kib "$server_pid" VmRSS)
 

@@ -23,8 +23,6 @@
 #       FD_TRAFFIC_SLACK      allowed descriptors of the last minute over minute 1 (default 10)
 #       DISK_SLACK_KIB        allowed data folder (without jobs.db*) over the baseline (default 64)
 #       DRAIN_S               longest wait for the accepted jobs to end (default 240)
-#       SOAK_KNOWN_BUGS       bad-request cases whose wrong answer is reported as "known", not as a
-#                             failure: corrupt_jpeg, status_400 (default: none; strict)
 # Exit status 0 only when every check passes (the verdict line says which failed).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -52,8 +50,6 @@ fd_slack=${FD_SLACK:-2}
 fd_traffic_slack=${FD_TRAFFIC_SLACK:-10}
 disk_slack_kib=${DISK_SLACK_KIB:-64}
 drain_s=${DRAIN_S:-240}
-known_bugs_list=${SOAK_KNOWN_BUGS:-}
-known_bugs=" ${known_bugs_list//,/ } "
 max_upload=1048576  # --max-upload-bytes 1M: the whole request may be 2 * 1M + 1M = 3 MiB
 for n in "$retention_s" "$queue_size" "$rss_growth_mib" "$fd_slack" "$fd_traffic_slack" \
          "$disk_slack_kib" "$drain_s"; do
@@ -70,7 +66,7 @@ command -v curl >/dev/null || { echo "soak: curl missing" >&2; exit 1; }
 if [ -z "$out" ]; then out=$(mktemp -d "${TMPDIR:-/tmp}/portrait3d-soak.XXXXXX"); fi
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
-rm -f "$out"/{soak.tsv,serve.log,bad_mismatch.log,unexpected.log,conn_err.log,known.log}
+rm -f "$out"/{soak.tsv,serve.log,bad_mismatch.log,unexpected.log,conn_err.log}
 work=$(mktemp -d)
 data=$work/data       # the server's data folder
 st=$work/state        # what the loops know: jobs/<id>.{job,state,cancel,deleted}, req.<loop>
@@ -115,18 +111,9 @@ shopt -s nullglob
 
 # --- the server ------------------------------------------------------------------------------
 janitor_s=$(( retention_s / 4 < 60 ? retention_s / 4 : 60 ))  # JobRunner::janitor_loop's period
-"$exe" serve --port 0 --data-dir "$data" --retention "${retention_s}s" --queue-size "$queue_size" \
-  --max-upload-bytes "$max_upload" >"$out/serve.log" 2>&1 &
-server_pid=$!
-port=
-for _ in $(seq 1 600); do
-  port=$(grep -o 'listening on http://127.0.0.1:[0-9]*' "$out/serve.log" | grep -o '[0-9]*$' || true)
-  [ -n "$port" ] && break
-  kill -0 "$server_pid" 2>/dev/null || { cat "$out/serve.log" >&2; exit 1; }
-  sleep 0.1
-done
-[ -n "$port" ] || { echo "soak: server did not start" >&2; exit 1; }
-base=http://127.0.0.1:$port
+source "$root/server/bench/start_server.sh"
+start_server "$out/serve.log" --data-dir "$data" --retention "${retention_s}s" \
+  --queue-size "$queue_size" --max-upload-bytes "$max_upload"
 for _ in $(seq 1 100); do
   [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && break
   sleep 0.2
@@ -421,11 +408,11 @@ browse_loop() {  # list pages (following next_cursor), a state filter, health, r
     sleep 2
   done
 }
-# bad NAME STATUS CODE KNOWN_BUG CURL_ARGS...: the answer must be STATUS, problem+json whose
-# "status" is STATUS and whose "code" is CODE. KNOWN_BUG names the case in SOAK_KNOWN_BUGS.
+# bad NAME STATUS CODE CURL_ARGS...: the answer must be STATUS, problem+json whose "status" is
+# STATUS and whose "code" is CODE.
 bad() {
-  local name=$1 want=$2 want_code=$3 known=$4 problem='' id
-  shift 4
+  local name=$1 want=$2 want_code=$3 problem='' id
+  shift 3
   req bad "bad_$name" "$code_any" "$@"
   [ "$code" = 000 ] && return
   read_body "$body_file"
@@ -444,11 +431,7 @@ bad() {
     register "$id" 0 stray
     problem+=" (job $id; canceled)"
   fi
-  if [ "$known" != - ] && [[ $known_bugs == *" $known "* ]]; then
-    note known "$name [$known]: $problem"
-  else
-    note bad_mismatch "$name: $problem: ${body:0:200}"
-  fi
+  note bad_mismatch "$name: $problem: ${body:0:200}"
 }
 code_any=$(seq -s '|' 100 599)
 bad_loop() {
@@ -457,53 +440,53 @@ bad_loop() {
   local unknown_id=0123456789abcdef0123456789abcdef
   while [ ! -e "$stop_file" ]; do
     case $((i % 26)) in
-      0) bad content_not_image 422 invalid_image - -F "content=@$fx/not_image.txt" \
+      0) bad content_not_image 422 invalid_image -F "content=@$fx/not_image.txt" \
            -F "style=@$style" -F "$good_params" "$base/v1/jobs" ;;
-      1) bad content_truncated_jpeg 422 invalid_image corrupt_jpeg -F "content=@$fx/truncated.jpg" \
+      1) bad content_truncated_jpeg 422 invalid_image -F "content=@$fx/truncated.jpg" \
            -F "style=@$style" -F "$good_params" "$base/v1/jobs" ;;
-      2) bad style_corrupt_jpeg 422 invalid_image corrupt_jpeg -F "content=@$content" \
+      2) bad style_corrupt_jpeg 422 invalid_image -F "content=@$content" \
            -F "style=@$fx/corrupt.jpg" -F "$good_params" "$base/v1/jobs" ;;
-      3) bad content_truncated_png 422 invalid_image - -F "content=@$fx/truncated.png" \
+      3) bad content_truncated_png 422 invalid_image -F "content=@$fx/truncated.png" \
            -F "style=@$style" -F "$good_params" "$base/v1/jobs" ;;
-      4) bad style_too_small 422 invalid_image - -F "content=@$content" -F "style=@$fx/tiny.png" \
+      4) bad style_too_small 422 invalid_image -F "content=@$content" -F "style=@$fx/tiny.png" \
            -F "$good_params" "$base/v1/jobs" ;;
-      5) bad params_bad_json 422 invalid_argument - -F "content=@$content" -F "style=@$style" \
+      5) bad params_bad_json 422 invalid_argument -F "content=@$content" -F "style=@$style" \
            -F 'params={"preset": "fast",;type=application/json' "$base/v1/jobs" ;;
-      6) bad params_out_of_range 422 invalid_argument - -F "content=@$content" -F "style=@$style" \
+      6) bad params_out_of_range 422 invalid_argument -F "content=@$content" -F "style=@$style" \
            -F 'params={"preset":"fast","view_size":32};type=application/json' "$base/v1/jobs" ;;
-      7) bad params_not_power_of_two 422 invalid_argument - -F "content=@$content" \
+      7) bad params_not_power_of_two 422 invalid_argument -F "content=@$content" \
            -F "style=@$style" -F 'params={"texture_size":200};type=application/json' "$base/v1/jobs" ;;
-      8) bad params_unknown_field 422 invalid_argument - -F "content=@$content" -F "style=@$style" \
+      8) bad params_unknown_field 422 invalid_argument -F "content=@$content" -F "style=@$style" \
            -F 'params={"colour":"blue"};type=application/json' "$base/v1/jobs" ;;
-      9) bad unknown_form_part 422 invalid_argument - -F "content=@$content" -F "style=@$style" \
+      9) bad unknown_form_part 422 invalid_argument -F "content=@$content" -F "style=@$style" \
            -F "extra=@$fx/not_image.txt" "$base/v1/jobs" ;;
-      10) bad missing_style 422 invalid_argument - -F "content=@$content" -F "$good_params" \
+      10) bad missing_style 422 invalid_argument -F "content=@$content" -F "$good_params" \
             "$base/v1/jobs" ;;
-      11) bad not_multipart 415 unsupported_media_type - -H 'Content-Type: application/json' \
+      11) bad not_multipart 415 unsupported_media_type -H 'Content-Type: application/json' \
             --data '{"content":"grace_hopper.jpg"}' "$base/v1/jobs" ;;
-      12) bad malformed_multipart 422 invalid_argument status_400 \
+      12) bad malformed_multipart 400 bad_request \
             -H 'Content-Type: multipart/form-data; boundary=soak' --data-binary 'no parts here' \
             "$base/v1/jobs" ;;
-      13) bad upload_over_limit 413 payload_too_large - -F "content=@$fx/over_upload.png" \
+      13) bad upload_over_limit 413 payload_too_large -F "content=@$fx/over_upload.png" \
             -F "style=@$style" "$base/v1/jobs" ;;
-      14) bad body_over_limit 413 payload_too_large - -F "content=@$fx/over_body.png" \
+      14) bad body_over_limit 413 payload_too_large -F "content=@$fx/over_body.png" \
             -F "style=@$style" "$base/v1/jobs" ;;
-      15) bad bad_idempotency_key 422 invalid_argument - -H "Idempotency-Key: $(printf '%0300d' 0)" \
+      15) bad bad_idempotency_key 422 invalid_argument -H "Idempotency-Key: $(printf '%0300d' 0)" \
             -F "content=@$content" -F "style=@$style" "$base/v1/jobs" ;;
-      16) bad bad_job_id 404 not_found - "$base/v1/jobs/not-a-job-id" ;;
-      17) bad unknown_job 404 not_found - "$base/v1/jobs/$unknown_id" ;;
-      18) bad unknown_job_delete 404 not_found - -X DELETE "$base/v1/jobs/$unknown_id" ;;
-      19) bad unknown_job_events 404 not_found - "$base/v1/jobs/$unknown_id/events" ;;
+      16) bad bad_job_id 404 not_found "$base/v1/jobs/not-a-job-id" ;;
+      17) bad unknown_job 404 not_found "$base/v1/jobs/$unknown_id" ;;
+      18) bad unknown_job_delete 404 not_found -X DELETE "$base/v1/jobs/$unknown_id" ;;
+      19) bad unknown_job_events 404 not_found "$base/v1/jobs/$unknown_id/events" ;;
       20) id=$(pick_job succeeded)
-          bad unknown_artifact 404 not_found - "$base/v1/jobs/${id:-$unknown_id}/artifacts/model.obj" ;;
+          bad unknown_artifact 404 not_found "$base/v1/jobs/${id:-$unknown_id}/artifacts/model.obj" ;;
       21) id=$(pick_job succeeded)
-          bad artifact_traversal 404 not_found - --path-as-is \
+          bad artifact_traversal 404 not_found --path-as-is \
             "$base/v1/jobs/${id:-$unknown_id}/artifacts/../../../jobs.db" ;;
       22) id=$(pick_job canceled)
-          bad artifact_of_canceled 404 not_found - "$base/v1/jobs/${id:-$unknown_id}/artifacts/model.glb" ;;
-      23) bad list_bad_limit 422 invalid_argument - "$base/v1/jobs?limit=0" ;;
-      24) bad list_bad_cursor 422 invalid_argument - "$base/v1/jobs?cursor=abc" ;;
-      25) bad list_bad_state 422 invalid_argument - "$base/v1/jobs?state=done" ;;
+          bad artifact_of_canceled 404 not_found "$base/v1/jobs/${id:-$unknown_id}/artifacts/model.glb" ;;
+      23) bad list_bad_limit 422 invalid_argument "$base/v1/jobs?limit=0" ;;
+      24) bad list_bad_cursor 422 invalid_argument "$base/v1/jobs?cursor=abc" ;;
+      25) bad list_bad_state 422 invalid_argument "$base/v1/jobs?state=done" ;;
     esac
     i=$((i + 1))
     sleep 1.5
@@ -717,8 +700,6 @@ awk '{ item = $1 " " $2 "=" $3
      END { if (line != "") print "soak:   " line }' "$out/requests.txt"
 echo "soak: $(lines "$st"/skipped) paced submissions skipped while the queue was nearly full;" \
      "${cancel_late:-0} cancels came as the job finished (it stayed succeeded)"
-[ ! -s "$out/known.log" ] ||
-  echo "soak: $(lines "$out/known.log") answers of known server bugs tolerated ($known_bugs_list): $out/known.log"
 if (( ${#failures[@]} == 0 )); then
   echo "soak: PASS ($minutes min, ${accepted:-0} jobs accepted: ${succeeded:-0} succeeded," \
        "${canceled:-0} canceled, ${failed:-0} failed; no 5xx; disk and descriptors back to baseline)"

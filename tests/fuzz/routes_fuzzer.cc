@@ -57,8 +57,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (at_job) target = "/v1/jobs/" + fixture.job + target;
 
   const auto r = fixture.server.handle(get_request(method, target, if_none_match));
+  // The route is chosen by the path: what precedes the query or fragment.
   const bool artifact_route =
-      target.substr(0, target.find('?')).find("/artifacts/") != std::string::npos;
+      target.substr(0, target.find_first_of("?#")).find("/artifacts/") != std::string::npos;
   if (artifact_route && r.status == 200 && method == "GET" && !fixture.artifacts.count(r.body)) {
     std::abort();
   }

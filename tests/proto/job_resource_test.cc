@@ -15,7 +15,7 @@ using nlohmann::json;
 
 TEST(ErrorCodeTest, NamesAreUniqueSnakeCase) {
   std::set<std::string> names;
-  for (int c = int(ErrorCode::kInvalidArgument); c <= int(ErrorCode::kInterrupted); ++c) {
+  for (int c = int(ErrorCode::kInvalidArgument); c <= int(ErrorCode::kBadRequest); ++c) {
     const std::string name = error_code_name(ErrorCode(c));
     EXPECT_TRUE(std::regex_match(name, std::regex("[a-z]+(_[a-z]+)*"))) << name;
     EXPECT_TRUE(names.insert(name).second) << name;

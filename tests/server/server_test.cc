@@ -288,6 +288,37 @@ TEST_F(ServerTest, EventsStreamProgressUntilTheJobEnds) {
   EXPECT_NE(stream.find("event: progress"), std::string::npos);
 }
 
+// Found by the soak test: streams on a queued job whose clients had gone held their slots until
+// a 15 s keep-alive; every slot was taken and new clients got 503 meanwhile.
+TEST_F(ServerTest, EventStreamSlotsOfClientsThatLeftComeFreeWithinSeconds) {
+  start([](ServerConfig& c) { c.max_event_streams = 2; });
+  const std::string busy = submit(R"({"iterations": 5000})");  // holds the only worker
+  const std::string queued = submit();
+  ASSERT_TRUE(wait_state(*client_, busy, "running"));
+  const std::string path = "/v1/jobs/" + queued + "/events";
+  // Opens a stream, reads its first bytes and hangs up; true when it was a stream, not a 503.
+  const auto open_and_leave = [&] {
+    httplib::Client c("127.0.0.1", server_->port());
+    std::string first;
+    c.Get(path.c_str(), [&](const char* data, size_t n) {
+      first.append(data, n);
+      return false;
+    });
+    return first.rfind("event: state", 0) == 0;
+  };
+  ASSERT_TRUE(open_and_leave());
+  ASSERT_TRUE(open_and_leave());
+  const auto left = std::chrono::steady_clock::now();
+  bool reopened = false;
+  while (!reopened && std::chrono::steady_clock::now() - left < std::chrono::seconds(6)) {
+    reopened = open_and_leave();
+    if (!reopened) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  EXPECT_TRUE(reopened) << "no stream slot came free within 6 s";
+  client_->Delete(("/v1/jobs/" + busy).c_str());
+  client_->Delete(("/v1/jobs/" + queued).c_str());
+}
+
 TEST_F(ServerTest, TwentyConcurrentSubmissionsAreAcceptedOrTold429AndAllAcceptedFinish) {
   start([](ServerConfig& c) { c.queue_size = 5; });
   std::vector<std::thread> threads;
@@ -359,6 +390,29 @@ TEST_F(ServerTest, EveryBadInputGetsItsDocumentedStatus) {
   expect_problem(client_->Get("/nowhere"), 404, "not_found");
   // Nothing was accepted along the way.
   EXPECT_TRUE(body_of(client_->Get("/v1/jobs"))["jobs"].empty());
+}
+
+// Found by the soak test: requests httplib refuses itself (a malformed multipart body) were
+// answered HTTP 400 with a problem saying 422.
+TEST_F(ServerTest, RequestsHttplibRefusesGetAProblemWithTheSameStatus) {
+  start();
+  expect_problem(
+      client_->Post("/v1/jobs", "--nope\r\nnot a part", "multipart/form-data; boundary=nope"), 400,
+      "bad_request");
+  expect_problem(client_->Put("/v1/jobs", "{}", "application/json"), 404, "not_found");
+  EXPECT_TRUE(body_of(client_->Get("/v1/jobs"))["jobs"].empty());
+}
+
+// Found by the soak test: a download racing a DELETE (or the janitor) answered 422 with the
+// data folder's absolute path in the detail. The file is gone: 404, and no path.
+TEST_F(ServerTest, ArtifactWhoseFileWentAwayIsNotFoundAndShowsNoPath) {
+  start();
+  const std::string id = submit();
+  ASSERT_EQ(wait_finished(*client_, id)["state"], "succeeded");
+  fs::remove(dir_.path() / "jobs" / id / "output" / "model.glb");
+  const auto res = client_->Get(("/v1/jobs/" + id + "/artifacts/model.glb").c_str());
+  expect_problem(res, 404, "not_found");
+  EXPECT_EQ(res->body.find(dir_.path().string()), std::string::npos) << res->body;
 }
 
 // Found by fuzz_http_request: a Range header cut problem bodies (a 404 answered with the first

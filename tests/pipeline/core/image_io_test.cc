@@ -77,6 +77,34 @@ TEST(ImageIo, RejectsTruncatedAndCorruptData) {
   EXPECT_EQ(code_of(jpeg.substr(0, 20)), ErrorCode::kInvalidImage);
 }
 
+// Found by the soak test: libjpeg decodes a cut or garbled JPEG with a warning (grey where data
+// is missing), so such uploads were accepted. The marker walk refuses them.
+TEST(ImageIo, RejectsJpegsThatDoNotReachTheirEndIntact) {
+  const std::string jpeg = encode(gradient(100, 100), ".jpg");
+  EXPECT_EQ(decode_image(jpeg, "whole").cols, 100);
+  EXPECT_EQ(decode_image(jpeg + "trailing bytes after EOI", "trailing").cols, 100);
+  const std::vector<int> progressive = {cv::IMWRITE_JPEG_PROGRESSIVE, 1};
+  std::vector<uchar> p;
+  ASSERT_TRUE(cv::imencode(".jpg", gradient(100, 100), p, progressive));
+  EXPECT_EQ(decode_image(std::string(p.begin(), p.end()), "progressive").cols, 100);
+
+  EXPECT_EQ(code_of(jpeg.substr(0, jpeg.size() / 2)), ErrorCode::kInvalidImage);
+  EXPECT_EQ(code_of(jpeg.substr(0, jpeg.size() - 2)), ErrorCode::kInvalidImage);  // no EOI
+  // The headers of a real JPEG, then foreign bytes with a marker that cannot be in a scan.
+  const size_t scan = jpeg.find("\xFF\xDA");
+  ASSERT_NE(scan, std::string::npos);
+  std::string garbled = jpeg.substr(0, scan + 20) + std::string(64, 'x') + "\xFF\x3A" +
+                        std::string(64, 'y') + "\xFF\xD9";
+  EXPECT_EQ(code_of(garbled), ErrorCode::kInvalidImage);
+  try {
+    decode_image(jpeg.substr(0, 600), "content image");
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("content image is truncated or corrupt"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(ImageIo, PixelLimitIsCheckedBeforeDecoding) {
   // A PNG header claiming 100000 x 100000 pixels with no data behind it: rejected on size,
   // which proves the check happens before any decoding is attempted.
