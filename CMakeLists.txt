@@ -16,6 +16,12 @@ option(P3D_BUILD_TESTS "Build the test suite" ON)
 # instrumentation and builds the fuzz targets of tests/fuzz/ as fuzzers.
 option(P3D_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(P3D_FUZZ "Build tests/fuzz targets as libFuzzer fuzzers (clang)" OFF)
+# Source-based line coverage (clang) of what the fuzz corpora reach: deploy/fuzz.sh --coverage.
+option(P3D_COVERAGE "Build with clang's source-based coverage instrumentation" OFF)
+if(P3D_COVERAGE)
+  add_compile_options(-fprofile-instr-generate -fcoverage-mapping)
+  add_link_options(-fprofile-instr-generate)
+endif()
 if(P3D_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
                       -fno-omit-frame-pointer)
