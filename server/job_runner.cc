@@ -1,5 +1,7 @@
 #include "server/job_runner.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <fstream>
 #include <random>
@@ -306,6 +308,10 @@ void JobRunner::worker_loop(int index) {
       notify_locked();
     }
     run_job(id, running);
+    // A job allocates hundreds of MB for a few seconds from whichever malloc arenas its threads
+    // use; glibc keeps the freed pages, so resident memory crept up job after job (the soak
+    // test). Give them back once the job is done.
+    malloc_trim(0);
     std::lock_guard<std::mutex> lock(mutex_);
     running_.erase(id);
     notify_locked();
