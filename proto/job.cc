@@ -58,19 +58,22 @@ json landmarks_to_json(const Landmarks68& points) {
   return out;
 }
 
+// At namespace scope, not function-local: worker threads parse params, and a function-local
+// static built after them would be destroyed before them at exit (ASan saw exactly that).
+const std::set<std::string> kKnownParams = {
+    "preset",      "seed",      "style_weight", "content_weight",    "geometry_scale",
+    "iterations",  "view_size", "texture_size", "content_landmarks", "style_landmarks",
+    "content_box", "style_box"};
+
 }  // namespace
 
 JobParams parse_job_params(const json& j) {
   JobParams p;
   if (j.is_null()) return p;
   if (!j.is_object()) bad("params", "must be a JSON object");
-  static const std::set<std::string> known = {
-      "preset",      "seed",      "style_weight", "content_weight",    "geometry_scale",
-      "iterations",  "view_size", "texture_size", "content_landmarks", "style_landmarks",
-      "content_box", "style_box"};
   for (const auto& item : j.items()) {
     const std::string& key = item.key();
-    if (known.count(key)) continue;
+    if (kKnownParams.count(key)) continue;
     const bool plain = !key.empty() && key.size() <= 64 &&
                        std::all_of(key.begin(), key.end(),
                                    [](char c) { return std::isalnum(uint8_t(c)) || c == '_'; });

@@ -39,11 +39,16 @@ bool is_terminal(JobState state) {
          state == JobState::kCanceled;
 }
 
+namespace {
+// Namespace scope: workers check names while finishing jobs, and a function-local static,
+// built after they start, was destroyed under a finishing worker at exit (found by ASan).
+const std::regex kViewName(R"(views/(0|[1-9][0-9]{0,2})\.png)");
+}  // namespace
+
 bool is_artifact_name(const std::string& name) {
-  static const std::regex views(R"(views/(0|[1-9][0-9]{0,2})\.png)");
   return name == "model.glb" || name == "texture.png" || name == "texture_content.png" ||
          name == "views.png" || name == "result.json" || name == "landmarks.json" ||
-         std::regex_match(name, views);
+         std::regex_match(name, kViewName);
 }
 
 std::string artifact_media_type(const std::string& name) {
