@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Load test of the service: GET /v1/jobs/{id} with wrk while a real job runs, plus the resident
+# Load test of the service: GET /v1/jobs/{id} with wrk with no job running and while a real job
+# runs, one keep-alive connection on /healthz (a per-request stall shows there), plus the resident
 # memory of the idle server (models loaded) and its peak while the job runs.
 # Usage: server/bench/bench_server.sh [DURATION_S] [CONNECTIONS]
 #   env PORTRAIT3D_BUILD_DIR (default ./build), PRESET (default fast)
@@ -27,23 +28,37 @@ start_server "$work/serve.log" --data-dir "$work/data"
 rss_kib() { awk -v f="$2" '$1 == f":" {print $2}' "/proc/$1/status"; }
 idle_rss=$(rss_kib "$server_pid" VmRSS)
 
+# wrk_figures FILE: "requests/s: R   p50: A   p99: B   errors: E" of a wrk --latency report.
+wrk_figures() {
+  local errors
+  errors=$(grep -E 'Non-2xx|Socket errors' "$1" | tr -s ' ' | paste -sd';' - || true)
+  echo "requests/s: $(awk '/Requests\/sec/ {print $2}' "$1")   p50: $(awk '$1 == "50%" {print $2}' "$1")" \
+    "  p99: $(awk '$1 == "99%" {print $2}' "$1")   errors: ${errors:-none}"
+}
+wrk -t1 -c1 -d"${duration}s" --latency "$base/healthz" >"$work/healthz.txt"
+
 id=$(curl -fsS -F "content=@$photos/grace_hopper.jpg" -F "style=@$photos/astronaut.png" \
        -F "params={\"preset\": \"$preset\"};type=application/json" "$base/v1/jobs" |
      grep -o '"id":"[0-9a-f]*"' | cut -d'"' -f4)
+job_state() { curl -fsS "$base/v1/jobs/$id" | grep -o '"state":"[a-z]*"' | cut -d'"' -f4; }
 for _ in $(seq 1 600); do
-  curl -fsS "$base/v1/jobs/$id" | grep -q '"state":"running"' && break
+  [ "$(job_state)" = running ] && break
   sleep 0.1
 done
-
 wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/jobs/$id" >"$work/wrk.txt"
-state=$(curl -fsS "$base/v1/jobs/$id" | grep -o '"state":"[a-z]*"' | cut -d'"' -f4)
+state=$(job_state)
 peak_rss=$(rss_kib "$server_pid" VmHWM)
-requests=$(awk '/Requests\/sec/ {print $2}' "$work/wrk.txt")
-p50=$(awk '$1 == "50%" {print $2}' "$work/wrk.txt")
-p99=$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")
-errors=$(grep -E 'Non-2xx|Socket errors' "$work/wrk.txt" || echo "none")
-curl -fsS -X DELETE "$base/v1/jobs/$id" >/dev/null || true
 
-echo "GET /v1/jobs/{id} while a $preset job runs ($connections connections, ${duration}s, job $state at the end):"
-echo "  requests/s: $requests   p50: $p50   p99: $p99   errors: $errors"
-echo "  idle RSS with models loaded: $((idle_rss / 1024)) MiB; peak RSS with one busy worker: $((peak_rss / 1024)) MiB"
+# The same request with nothing computing: cancel the job, wait until it has stopped.
+curl -fsS -X DELETE "$base/v1/jobs/$id" >/dev/null || true
+for _ in $(seq 1 600); do
+  case $(job_state) in succeeded | failed | canceled) break ;; esac
+  sleep 0.1
+done
+wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/jobs/$id" >"$work/wrk-idle.txt"
+
+echo "GET /v1/jobs/{id} ($connections connections, ${duration}s each):"
+echo "  while a $preset job runs (job $state at the end): $(wrk_figures "$work/wrk.txt")"
+echo "  with no job running:                  $(wrk_figures "$work/wrk-idle.txt")"
+echo "GET /healthz on one keep-alive connection: $(wrk_figures "$work/healthz.txt")"
+echo "idle RSS with models loaded: $((idle_rss / 1024)) MiB; peak RSS with one busy worker: $((peak_rss / 1024)) MiB"
