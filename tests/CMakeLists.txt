@@ -48,3 +48,13 @@ if(P3D_CLANG_FORMAT AND P3D_GIT AND EXISTS ${PROJECT_SOURCE_DIR}/.git)
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_format.sh ${P3D_CLANG_FORMAT}
                    ${PROJECT_SOURCE_DIR})
 endif()
+
+# deploy/compose.yaml and deploy/k8s/ checked statically against the Dockerfile, the program's
+# flags and the README's bench figures (Node.js, tests/node; no Docker engine or cluster here).
+find_program(P3D_NODE node)
+if(P3D_NODE)
+  add_test(NAME deploy_manifests
+           COMMAND ${P3D_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/node/deploy_manifests_check.mjs
+                   ${PROJECT_SOURCE_DIR})
+  set_tests_properties(deploy_manifests PROPERTIES TIMEOUT 60)
+endif()
