@@ -48,6 +48,7 @@ find_package(PkgConfig REQUIRED)
 # cpp-httplib ships no CMake config; its pkg-config file carries the defines that fix its class
 # layout, so every user must link through this target.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(PQXX REQUIRED IMPORTED_TARGET libpqxx)
 
 # Torch's CMake config adds its flags globally via TORCH_CXX_FLAGS; keep them.
 set(CMAKE_CXX_FLAGS "${CMAKE_CXX_FLAGS} ${TORCH_CXX_FLAGS}")

@@ -39,6 +39,7 @@ struct JobView {
   std::string id;
   JobState state = JobState::kQueued;
   std::string stage;                      // current or last stage; empty before the first
+  int64_t version = 0;                    // grows with every change; the id of its events
   double progress = 0;                    // 0..1
   std::optional<int64_t> queue_position;  // 0 = next to run; only while queued
   int64_t created_ms = 0, started_ms = 0, finished_ms = 0;  // Unix ms; 0 = not yet

@@ -4,13 +4,15 @@ add_library(p3d_server
   config.cc
   http_api.cc
   job_runner.cc
-  job_store.cc
   json_log.cc
   metrics.cc
   problem.cc
   server.cc
+  store/job_store.cc
+  store/postgres_job_store.cc
+  store/sqlite_job_store.cc
 )
 target_include_directories(p3d_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_server
   PUBLIC p3d_proto nlohmann_json::nlohmann_json spdlog::spdlog
-  PRIVATE p3d_core PkgConfig::HTTPLIB SQLite::SQLite3 Threads::Threads)
+  PRIVATE p3d_core PkgConfig::HTTPLIB PkgConfig::PQXX SQLite::SQLite3 Threads::Threads)

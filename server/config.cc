@@ -6,6 +6,7 @@
 
 #include "pipeline/core/image_io.h"
 #include "proto/error.h"
+#include "server/store/job_store.h"
 
 namespace p3d::server {
 namespace {
@@ -87,8 +88,8 @@ std::string join(const std::vector<std::string>& items) {
 void ServerConfig::size_for_machine(int cores) {
   cores = std::max(1, cores);
   // Each job keeps its cores busy; more workers than cores / 2 only slows every job down.
-  if (workers <= 0) workers = std::max(1, cores / 4);
-  if (worker_threads <= 0) worker_threads = std::max(1, cores / workers);
+  if (workers < 0) workers = std::max(1, cores / 4);
+  if (worker_threads <= 0) worker_threads = std::max(1, cores / std::max(1, workers));
 }
 
 double parse_duration(const std::string& text, const std::string& name) {
@@ -144,22 +145,35 @@ const std::vector<Setting>& server_settings() {
       {"port", "PORTRAIT3D_PORT", "N", "TCP port (0 = any free port)",
        [](C& c, S v) { c.port = int(parse_int(v, "port", 0, 65535)); },
        [=](const C& c) { return num(c.port); }},
-      {"data-dir", "PORTRAIT3D_DATA_DIR", "DIR", "job store, inputs and artifacts",
-       [](C& c, S v) { c.data_dir = v; }, [](const C& c) { return c.data_dir.string(); }},
-      {"workers", "PORTRAIT3D_WORKERS", "N", "jobs run at once (0 = cores / 4, at least 1)",
-       [](C& c, S v) { c.workers = int(parse_int(v, "workers", 0, 256)); },
-       [=](const C& c) { return num(c.workers); }},
+      {"data-dir", "PORTRAIT3D_DATA_DIR", "DIR",
+       "embedded store and files (sqlite); a shared store's workers keep scratch copies here",
+       [](C& c, S v) { c.data_dir = v; }, [](const C& c) { return c.data_dir.string(); },
+       SettingScope::kBoth},
+      {"store", "PORTRAIT3D_STORE", "URL",
+       "sqlite (embedded, in the data dir) or postgresql://USER:PASSWORD@HOST:PORT/DB (shared)",
+       [](C& c, S v) {
+         if (v != "sqlite" && !is_shared_store(v)) {
+           bad("store", "expected sqlite or a postgresql:// URL");
+         }
+         c.store = v;
+       },
+       [](const C& c) { return c.store; }, SettingScope::kBoth},
+      {"workers", "PORTRAIT3D_WORKERS", "N",
+       "jobs run at once (auto = cores / 4, at least 1; 0 = none: an API replica)",
+       [](C& c, S v) { c.workers = v == "auto" ? -1 : int(parse_int(v, "workers", 0, 256)); },
+       [=](const C& c) { return c.workers < 0 ? std::string("auto") : num(c.workers); },
+       SettingScope::kBoth},
       {"worker-threads", "PORTRAIT3D_WORKER_THREADS", "N",
        "compute threads per worker (0 = cores / workers)",
        [](C& c, S v) { c.worker_threads = int(parse_int(v, "worker-threads", 0, 256)); },
-       [=](const C& c) { return num(c.worker_threads); }},
+       [=](const C& c) { return num(c.worker_threads); }, SettingScope::kBoth},
       {"queue-size", "PORTRAIT3D_QUEUE_SIZE", "N", "queued jobs before POST answers 429",
        [](C& c, S v) { c.queue_size = int(parse_int(v, "queue-size", 1, 100000)); },
        [=](const C& c) { return num(c.queue_size); }},
       {"max-attempts", "PORTRAIT3D_MAX_ATTEMPTS", "N",
        "runs of a job interrupted by a crash before it fails with code interrupted",
        [](C& c, S v) { c.max_attempts = int(parse_int(v, "max-attempts", 1, 10)); },
-       [=](const C& c) { return num(c.max_attempts); }},
+       [=](const C& c) { return num(c.max_attempts); }, SettingScope::kBoth},
       {"http-threads", "PORTRAIT3D_HTTP_THREADS", "N", "threads answering HTTP requests",
        [](C& c, S v) { c.http_threads = int(parse_int(v, "http-threads", 2, 1024)); },
        [=](const C& c) { return num(c.http_threads); }},
@@ -180,11 +194,22 @@ const std::vector<Setting>& server_settings() {
       {"retention", "PORTRAIT3D_RETENTION", "DURATION",
        "finished jobs and their files are deleted after this, e.g. 7d",
        [](C& c, S v) { c.retention_s = parse_duration(v, "retention"); },
-       [](const C& c) { return show_duration(c.retention_s); }},
+       [](const C& c) { return show_duration(c.retention_s); }, SettingScope::kBoth},
       {"shutdown-grace", "PORTRAIT3D_SHUTDOWN_GRACE", "DURATION",
        "on SIGTERM, running jobs get this long before they are requeued",
        [](C& c, S v) { c.shutdown_grace_s = parse_duration(v, "shutdown-grace"); },
-       [](const C& c) { return show_duration(c.shutdown_grace_s); }},
+       [](const C& c) { return show_duration(c.shutdown_grace_s); }, SettingScope::kBoth},
+      {"lease", "PORTRAIT3D_LEASE", "DURATION",
+       "shared store: a job whose worker has not renewed it for this long runs elsewhere",
+       [](C& c, S v) { c.lease_s = std::max(1.0, parse_duration(v, "lease")); },
+       [](const C& c) { return show_duration(c.lease_s); }, SettingScope::kBoth},
+      {"health-host", "PORTRAIT3D_HEALTH_HOST", "ADDR",
+       "address of the worker's /healthz, /readyz and /metrics",
+       [](C& c, S v) { c.health_host = v; }, [](const C& c) { return c.health_host; },
+       SettingScope::kWorker},
+      {"health-port", "PORTRAIT3D_HEALTH_PORT", "N", "port of the worker's health endpoints",
+       [](C& c, S v) { c.health_port = int(parse_int(v, "health-port", 0, 65535)); },
+       [=](const C& c) { return num(c.health_port); }, SettingScope::kWorker},
       {"request-timeout", "PORTRAIT3D_REQUEST_TIMEOUT", "DURATION",
        "read/write timeout of a request",
        [](C& c, S v) { c.request_timeout_s = std::max(1.0, parse_duration(v, "request-timeout")); },
@@ -207,10 +232,17 @@ const std::vector<Setting>& server_settings() {
   return settings;
 }
 
+bool setting_applies(const Setting& setting, bool worker_command) {
+  return setting.scope == SettingScope::kBoth ||
+         setting.scope == (worker_command ? SettingScope::kWorker : SettingScope::kServe);
+}
+
 ServerConfig load_config(
-    const std::function<std::optional<std::string>(const std::string&)>& flag_value) {
+    const std::function<std::optional<std::string>(const std::string&)>& flag_value,
+    bool worker_command) {
   ServerConfig config;
   for (const Setting& s : server_settings()) {
+    if (!setting_applies(s, worker_command)) continue;
     std::optional<std::string> v = flag_value(s.flag);
     std::string name = "--" + s.flag;
     if (!v) {

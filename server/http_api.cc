@@ -225,21 +225,31 @@ void get_artifact(ApiContext& ctx, const Request& req, Response& res) {
     throw Error(ErrorCode::kNotFound, "job " + id + " has no artifact '" + name +
                                           "' (artifacts exist once a job has succeeded)");
   }
-  const std::string etag = artifact_etag(found->first);
+  const std::string etag = artifact_etag(*found);
   res.set_header("ETag", etag);
   res.set_header("Cache-Control", "private, max-age=3600");
   if (etag_matches(req.get_header_value("If-None-Match"), etag)) {
     res.status = 304;
     return;
   }
-  std::string bytes;
-  try {
-    bytes = core::read_file_bytes(found->second, name);
-  } catch (const Error&) {  // deleted or expired since the lookup; never show its path
-    throw Error(ErrorCode::kNotFound, "job " + id + " has no artifact '" + name + "' any more");
-  }
-  res.status = req.ranges.empty() ? 200 : 206;  // httplib cuts the body to the range
-  res.set_content(std::move(bytes), artifact_media_type(name));
+  // Streamed from the store a piece at a time (httplib asks for the requested range only).
+  // An empty read first: a file gone since the lookup is a 404, not a cut-off 200.
+  const ArtifactInfo artifact = *found;
+  ctx.runner.read_artifact(id, artifact, 0, 0, [](const char*, size_t) { return true; });
+  res.status = req.ranges.empty() ? 200 : 206;
+  res.set_content_provider(
+      size_t(artifact.size), artifact_media_type(name),
+      [&ctx, id, artifact](size_t offset, size_t length, httplib::DataSink& sink) {
+        try {
+          ctx.runner.read_artifact(
+              id, artifact, int64_t(offset), int64_t(length),
+              [&sink](const char* data, size_t size) { return sink.write(data, size); });
+        } catch (const std::exception& e) {  // deleted or expired since the lookup
+          spdlog::warn("artifact {} of {} could not be read: {}", artifact.name, id, e.what());
+          return false;
+        }
+        return true;
+      });
 }
 
 // Server-Sent Events: the job resource on every change of state, stage or progress.
@@ -256,8 +266,14 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
     bool started = false;
     std::string last_key, last_state;
     Clock::time_point last_write;
+    int64_t resume_after = -1;  // Last-Event-ID of a reconnecting client
   };
   auto stream = std::make_shared<Stream>();
+  const std::string last_event_id = req.get_header_value("Last-Event-ID");
+  if (!last_event_id.empty() && last_event_id.size() < 19 &&
+      last_event_id.find_first_not_of("0123456789") == std::string::npos) {
+    stream->resume_after = std::stoll(last_event_id);
+  }
   res.set_header("Cache-Control", "no-cache");
   res.set_chunked_content_provider(
       "text/event-stream",
@@ -276,10 +292,19 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
         std::ostringstream key;
         key << job_state_name(job->state) << '|' << job->stage << '|' << int(job->progress * 1000);
         std::string chunk;
+        if (stream->resume_after >= 0) {
+          if (job->version <= stream->resume_after) {
+            // The client has this one already (it reconnected, maybe to another replica).
+            stream->last_key = key.str();
+            stream->last_state = job_state_name(job->state);
+          }
+          stream->resume_after = -1;
+        }
         if (key.str() != stream->last_key) {
           const bool state_changed = stream->last_state != job_state_name(job->state);
           chunk = std::string("event: ") + (state_changed ? "state" : "progress") +
-                  "\ndata: " + job_to_json(*job).dump() + "\n\n";
+                  "\nid: " + std::to_string(job->version) + "\ndata: " + job_to_json(*job).dump() +
+                  "\n\n";
           stream->last_key = key.str();
           stream->last_state = job_state_name(job->state);
         } else if (Clock::now() - stream->last_write >= std::chrono::seconds(2)) {
@@ -409,24 +434,26 @@ void log_request(ApiContext& ctx, const Request& req, const Response& res) {
 
 }  // namespace
 
-void register_routes(httplib::Server& http, ApiContext& ctx) {
+void register_routes(httplib::Server& http, ApiContext& ctx, Routes routes) {
   auto route = [&ctx](void (*handler)(ApiContext&, const Request&, Response&)) {
     return [&ctx, handler](const Request& req, Response& res) { handler(ctx, req, res); };
   };
-  const std::string job = std::string("/v1/jobs/") + kJobId;
-  http.Post("/v1/jobs", route(post_job));
-  http.Get("/v1/jobs", route(list_jobs));
-  http.Get(job, route(get_job));
-  http.Delete(job, route(delete_job));
-  http.Get(job + "/events", route(job_events));
-  http.Get(job + "/artifacts/(.+)", route(get_artifact));
+  if (routes == Routes::kApi) {
+    const std::string job = std::string("/v1/jobs/") + kJobId;
+    http.Post("/v1/jobs", route(post_job));
+    http.Get("/v1/jobs", route(list_jobs));
+    http.Get(job, route(get_job));
+    http.Delete(job, route(delete_job));
+    http.Get(job + "/events", route(job_events));
+    http.Get(job + "/artifacts/(.+)", route(get_artifact));
+    http.set_pre_routing_handler(
+        [&ctx](const Request& req, Response& res) { return before_routing(ctx, req, res); });
+  }
   http.Get("/healthz", [](const Request&, Response& res) {
     send_json(res, 200, {{"status", "ok"}});
   });
   http.Get("/readyz", [&ctx](const Request&, Response& res) { readyz(ctx, res); });
   http.Get("/metrics", [&ctx](const Request&, Response& res) { metrics(ctx, res); });
-  http.set_pre_routing_handler(
-      [&ctx](const Request& req, Response& res) { return before_routing(ctx, req, res); });
   http.set_exception_handler([&ctx](const Request& req, Response& res, std::exception_ptr ep) {
     on_exception(ctx, req, res, ep);
   });

@@ -7,8 +7,8 @@
 
 #include "server/config.h"
 #include "server/job_runner.h"
-#include "server/job_store.h"
 #include "server/metrics.h"
+#include "server/store/job_store.h"
 
 namespace httplib {
 class Server;
@@ -25,6 +25,8 @@ struct ApiContext {
   std::atomic<int> event_streams{0};
 };
 
-void register_routes(httplib::Server& http, ApiContext& context);
+// kApi: the whole API of openapi.yaml; kHealth: /healthz, /readyz and /metrics only (a worker).
+enum class Routes { kApi, kHealth };
+void register_routes(httplib::Server& http, ApiContext& context, Routes routes = Routes::kApi);
 
 }  // namespace p3d::server

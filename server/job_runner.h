@@ -1,14 +1,16 @@
 #pragma once
-// The job queue and its worker pool. Jobs are durable in the JobStore and their files live under
-// <data dir>/jobs/<id>/ (input/, output/); the queue order and live progress are in memory and
-// are rebuilt from the store at start, so a killed process loses nothing it had accepted.
+// The job queue's two ends over a JobStore: submissions, views, cancels and event waits for the
+// HTTP API, and a pool of workers that claim jobs from the store, run them through the JobFn
+// and renew their lease while they run. The same class serves every layout: `serve` with
+// workers (one machine, or API + workers on a shared store), `serve --workers 0` (an API
+// replica) and `worker` (workers only, no API).
 //
-// Restart after a crash: queued jobs run in their order; a job that was running is run again
-// until it has been started max_attempts times, then it fails with code "interrupted".
+// A job whose worker died (killed process, lost host) is run again until it has been started
+// max_attempts times, then it fails with code "interrupted": the embedded store finds such jobs
+// when it is opened again, a shared store when their lease lapses.
 
 #include <atomic>
 #include <condition_variable>
-#include <deque>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -20,18 +22,21 @@
 
 #include "proto/job.h"
 #include "proto/job_resource.h"
-#include "server/job_store.h"
 #include "server/metrics.h"
+#include "server/store/job_store.h"
 
 namespace p3d::server {
 
 struct RunnerOptions {
-  std::filesystem::path data_dir;
-  int workers = 1;
+  int workers = 1;  // jobs at a time; 0 = none (an API replica)
   int worker_threads = 1;
   int queue_size = 16;
   int max_attempts = 2;
   double retention_s = 7 * 86400.0;
+  double lease_s = 15;  // a worker that stops renewing for this long loses its job
+  // The store is this process's alone (embedded): every running job found at start is left
+  // over from a previous process. Otherwise only lapsed leases are.
+  bool exclusive_store = true;
 };
 
 // An image already checked by the HTTP layer.
@@ -46,8 +51,6 @@ struct Submission {
   nlohmann::json params;  // normalised JobParams
   UploadedImage content, style;
 };
-
-enum class CancelOutcome { kNotFound, kCanceled, kCancelRequested, kDeleted };
 
 class JobRunner {
  public:
@@ -68,9 +71,13 @@ class JobRunner {
                             const std::optional<JobState>& state, int limit, int64_t before,
                             int64_t* last_seq);
   CancelOutcome cancel(const std::string& id, const std::optional<std::string>& owner);
-  // The file of a succeeded job's artifact; nullopt unless `name` is in the job's table.
-  std::optional<std::pair<ArtifactInfo, std::filesystem::path>> artifact(
-      const std::string& id, const std::optional<std::string>& owner, const std::string& name);
+  // A succeeded job's artifact; nullopt unless `name` is in the job's table.
+  std::optional<ArtifactInfo> artifact(const std::string& id,
+                                       const std::optional<std::string>& owner,
+                                       const std::string& name);
+  // Streams part of an artifact found by artifact(); throws kNotFound when it is gone since.
+  void read_artifact(const std::string& id, const ArtifactInfo& artifact, int64_t offset,
+                     int64_t length, const std::function<bool(const char*, size_t)>& sink);
 
   // Blocks until anything about any job changes or `timeout` passes; returns the change count.
   uint64_t wait_for_change(uint64_t seen, std::chrono::milliseconds timeout);
@@ -89,41 +96,39 @@ class JobRunner {
  private:
   struct Running {
     std::atomic<bool> cancel{false};
-    bool requeue = false;  // canceled by shutdown: run again at the next start
-    std::string stage;
-    double progress = 0;
+    std::atomic<bool> requeue{false};  // canceled by shutdown: back to the queue
+    std::atomic<bool> lost{false};     // the lease lapsed; another worker may have the job
+    std::string stage;                 // last stage and progress written to the store
+    int progress_permille = -1;
   };
 
   void worker_loop(int index);
   void janitor_loop();
-  void run_job(const std::string& id, const std::shared_ptr<Running>& running);
+  void heartbeat_loop();
+  void run_job(const JobRecord& job, const std::shared_ptr<Running>& running);
   void finish_job(const JobRecord& job, const std::shared_ptr<Running>& running,
-                  std::filesystem::path work_dir, const JobOutcome* outcome,
+                  const std::filesystem::path& work, const JobOutcome* outcome,
                   const std::optional<JobFailure>& failure);
   void recover();
   void expire();
-  JobView to_view(const JobRecord& record);  // needs mutex_ held
-  std::filesystem::path job_dir(const std::string& id) const;
-  void remove_job_files(const std::string& id);
-  void notify_locked();
+  JobView to_view(const JobRecord& record);
+  int64_t lease_ms() const;
 
   JobStore& store_;
   JobFn job_fn_;
   RunnerOptions options_;
   Metrics& metrics_;
+  const std::string worker_name_;  // this process, as the holder of leases
 
+  std::atomic<bool> accepting_{false};
+  std::atomic<bool> stopping_{false};
   std::mutex mutex_;
-  std::condition_variable work_cv_;    // workers wait for a queued job
-  std::condition_variable change_cv_;  // event streams and shutdown wait for changes
-  std::deque<std::string> queue_;
-  int reserved_ = 0;  // submissions past admission but not yet queued
+  std::condition_variable running_cv_;  // a local job started or ended; shutdown waits on it
+  std::condition_variable stop_cv_;     // the janitor and heartbeat sleep on it
   std::map<std::string, std::shared_ptr<Running>> running_;
-  uint64_t changes_ = 0;
-  bool accepting_ = false;
-  bool stopping_ = false;
   int last_job_seconds_ = 0;  // duration of the last finished job, for Retry-After
   std::vector<std::thread> workers_;
-  std::thread janitor_;
+  std::thread janitor_, heartbeat_;
 };
 
 }  // namespace p3d::server

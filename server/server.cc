@@ -8,13 +8,16 @@
 #include "proto/error.h"
 #include "server/http_api.h"
 #include "server/job_runner.h"
-#include "server/job_store.h"
 #include "server/metrics.h"
+#include "server/store/job_store.h"
 
 namespace p3d::server {
 
-Server::Server(ServerConfig config, JobFn job_fn, std::function<void()> readiness)
-    : config_(std::move(config)), job_fn_(std::move(job_fn)), readiness_(std::move(readiness)) {}
+Server::Server(ServerConfig config, JobFn job_fn, std::function<void()> readiness, Role role)
+    : config_(std::move(config)),
+      job_fn_(std::move(job_fn)),
+      readiness_(std::move(readiness)),
+      role_(role) {}
 
 Server::~Server() {
   shutdown();
@@ -22,10 +25,22 @@ Server::~Server() {
 
 void Server::start() {
   std::filesystem::create_directories(config_.data_dir);
-  store_ = std::make_unique<JobStore>(config_.data_dir / "jobs.db");
+  const bool shared = is_shared_store(config_.store);
+  if (role_ == Role::kWorker && !shared) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "--store: a worker process needs a shared store (postgresql://...); with the "
+                "embedded store, `serve` runs the workers");
+  }
+  store_ = open_job_store(config_.store, config_.data_dir);
   metrics_ = std::make_unique<Metrics>();
-  RunnerOptions options{config_.data_dir,   config_.workers,      config_.worker_threads,
-                        config_.queue_size, config_.max_attempts, config_.retention_s};
+  RunnerOptions options;
+  options.workers = config_.workers;
+  options.worker_threads = config_.worker_threads;
+  options.queue_size = config_.queue_size;
+  options.max_attempts = config_.max_attempts;
+  options.retention_s = config_.retention_s;
+  options.lease_s = config_.lease_s;
+  options.exclusive_store = !shared;
   runner_ = std::make_unique<JobRunner>(*store_, job_fn_, options, *metrics_);
   runner_->start();
 
@@ -36,10 +51,15 @@ void Server::start() {
   http_->set_read_timeout(timeout);
   http_->set_write_timeout(timeout);
   http_->set_keep_alive_timeout(5);
+  // A response goes out in more than one send (headers, then body); with Nagle's algorithm the
+  // second waits for the client's delayed ACK, ~40 ms on every reused connection.
+  http_->set_tcp_nodelay(true);
   // Two images and the params part; each image is checked against the limit on its own.
   http_->set_payload_max_length(size_t(2 * config_.max_upload_bytes + (1 << 20)));
   context_.reset(new ApiContext{config_, *store_, *runner_, *metrics_, readiness_});
-  register_routes(*http_, *context_);
+  register_routes(*http_, *context_, role_ == Role::kApi ? Routes::kApi : Routes::kHealth);
+  const std::string host = role_ == Role::kApi ? config_.host : config_.health_host;
+  const int wanted_port = role_ == Role::kApi ? config_.port : config_.health_port;
 
   // httplib listens with a backlog of 5, which drops connections of a burst of clients;
   // keep the socket's default options and deepen the backlog once it is bound.
@@ -48,23 +68,24 @@ void Server::start() {
     httplib::default_socket_options(sock);
     listen_socket = sock;
   });
-  if (config_.port == 0) {
-    port_ = http_->bind_to_any_port(config_.host);
-  } else if (http_->bind_to_port(config_.host, config_.port)) {
-    port_ = config_.port;
+  if (wanted_port == 0) {
+    port_ = http_->bind_to_any_port(host);
+  } else if (http_->bind_to_port(host, wanted_port)) {
+    port_ = wanted_port;
   } else {
     port_ = -1;
   }
   if (port_ <= 0) {
     runner_->shutdown(std::chrono::milliseconds(0));
-    throw Error(ErrorCode::kUnavailable, "cannot listen on " + config_.host + ":" +
-                                             std::to_string(config_.port) +
+    throw Error(ErrorCode::kUnavailable, "cannot listen on " + host + ":" +
+                                             std::to_string(wanted_port) +
                                              " (address in use or not local?)");
   }
   if (listen_socket >= 0) ::listen(listen_socket, SOMAXCONN);
   http_thread_ = std::thread([this] { http_->listen_after_bind(); });
-  spdlog::info("listening on http://{}:{} with {} workers x {} threads, data in {}", config_.host,
-               port_, config_.workers, config_.worker_threads, config_.data_dir.string());
+  spdlog::info("listening on http://{}:{}{} with {} workers x {} threads, store {}", host, port_,
+               role_ == Role::kApi ? "" : " (worker health)", config_.workers,
+               config_.worker_threads, shared ? "postgresql" : config_.data_dir.string());
 }
 
 bool Server::shutdown() {

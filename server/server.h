@@ -1,6 +1,10 @@
 #pragma once
-// The portrait3d HTTP service: routes, job store, queue and workers under one roof. Jobs run
-// only through the JobFn it is given; the server never sees the pipeline's internals.
+// The portrait3d service processes: routes, job store, queue and workers under one roof. Jobs
+// run only through the JobFn it is given; the server never sees the pipeline's internals.
+//   kApi    - `portrait3d serve`: the HTTP API, plus `workers` local workers (0 = an API replica
+//             of a shared store);
+//   kWorker - `portrait3d worker`: workers of a shared store, with only /healthz, /readyz and
+//             /metrics on the health address.
 
 #include <functional>
 #include <memory>
@@ -20,16 +24,19 @@ class JobRunner;
 class Metrics;
 struct ApiContext;
 
+enum class Role { kApi, kWorker };
+
 class Server {
  public:
   // `readiness` throws p3d::Error while the service cannot run jobs (e.g. assets missing).
-  Server(ServerConfig config, JobFn job_fn, std::function<void()> readiness);
+  Server(ServerConfig config, JobFn job_fn, std::function<void()> readiness,
+         Role role = Role::kApi);
   ~Server();
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;
 
-  // Opens the store under the data dir, recovers earlier jobs, binds and serves on a thread.
-  // Throws p3d::Error when the store cannot be opened or the address cannot be bound.
+  // Opens the store, recovers earlier jobs, binds and serves on a thread. Throws p3d::Error
+  // when the store cannot be opened or the address cannot be bound.
   void start();
   int port() const { return port_; }
   const ServerConfig& config() const { return config_; }
@@ -42,6 +49,7 @@ class Server {
   ServerConfig config_;
   JobFn job_fn_;
   std::function<void()> readiness_;
+  Role role_;
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<Metrics> metrics_;
   std::unique_ptr<JobRunner> runner_;

@@ -15,8 +15,8 @@
 
 #include "server/http_api.h"
 #include "server/job_runner.h"
-#include "server/job_store.h"
 #include "server/metrics.h"
+#include "server/store/sqlite_job_store.h"
 #include "tests/server/fake_job.h"
 #include "tests/server/server_support.h"
 
@@ -107,9 +107,13 @@ InProcessServer::InProcessServer(const std::function<void(server::ServerConfig&)
   c.queue_size = 4;
   if (adjust) adjust(c);
   std::filesystem::create_directories(c.data_dir);
-  parts_->store = std::make_unique<server::JobStore>(c.data_dir / "jobs.db");
-  server::RunnerOptions options{c.data_dir,   c.workers,      c.worker_threads,
-                                c.queue_size, c.max_attempts, c.retention_s};
+  parts_->store = std::make_unique<server::SqliteJobStore>(c.data_dir);
+  server::RunnerOptions options;
+  options.workers = c.workers;
+  options.worker_threads = c.worker_threads;
+  options.queue_size = c.queue_size;
+  options.max_attempts = c.max_attempts;
+  options.retention_s = c.retention_s;
   parts_->runner = std::make_unique<server::JobRunner>(*parts_->store, testing::fake_job, options,
                                                        parts_->metrics);
   parts_->runner->start();

@@ -1,0 +1,488 @@
+#include "server/store/sqlite_job_store.h"
+
+#include <sqlite3.h>
+
+#include <fstream>
+#include <variant>
+
+#include "proto/error.h"
+
+namespace p3d::server {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Value = std::variant<std::nullptr_t, int64_t, double, std::string>;
+
+[[noreturn]] void fail(sqlite3* db, const std::string& what) {
+  throw Error(ErrorCode::kInternal, "job store: " + what + ": " + sqlite3_errmsg(db));
+}
+
+constexpr const char* kColumns =
+    "seq, id, owner, idempotency_key, state, stage, params, content_file, style_file, attempts, "
+    "error_code, error_message, stage_seconds, artifacts, created_ms, started_ms, finished_ms, "
+    "progress, version, cancel_requested, worker";
+
+// The schema, one step per release that changed it; applied in order and recorded in
+// schema_migrations, so a database of any earlier release is upgraded when opened. A database
+// from before the table existed has step 1 already (it is written to be a no-op there).
+const char* const kMigrations[] = {
+    // 1: jobs, their idempotency keys and the queue order.
+    "CREATE TABLE IF NOT EXISTS jobs ("
+    " seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE, owner TEXT NOT NULL,"
+    " idempotency_key TEXT, state TEXT NOT NULL, stage TEXT NOT NULL DEFAULT '',"
+    " params TEXT NOT NULL, content_file TEXT NOT NULL, style_file TEXT NOT NULL,"
+    " attempts INTEGER NOT NULL DEFAULT 0, error_code TEXT, error_message TEXT,"
+    " stage_seconds TEXT NOT NULL DEFAULT '{}', artifacts TEXT NOT NULL DEFAULT '[]',"
+    " created_ms INTEGER NOT NULL, started_ms INTEGER NOT NULL DEFAULT 0,"
+    " finished_ms INTEGER NOT NULL DEFAULT 0);"
+    "CREATE UNIQUE INDEX IF NOT EXISTS jobs_idempotency ON jobs(owner, idempotency_key)"
+    " WHERE idempotency_key IS NOT NULL;"
+    "CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, seq);",
+    // 2: progress, versions (event ids), cancel requests and worker leases.
+    "ALTER TABLE jobs ADD COLUMN progress REAL NOT NULL DEFAULT 0;"
+    "ALTER TABLE jobs ADD COLUMN version INTEGER NOT NULL DEFAULT 1;"
+    "ALTER TABLE jobs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;"
+    "ALTER TABLE jobs ADD COLUMN worker TEXT NOT NULL DEFAULT '';"
+    "ALTER TABLE jobs ADD COLUMN lease_until_ms INTEGER NOT NULL DEFAULT 0;",
+};
+
+// A prepared statement with positional binds; finalised on scope exit.
+class Statement {
+ public:
+  Statement(sqlite3* db, const std::string& sql, const std::vector<Value>& binds) : db_(db) {
+    if (sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt_, nullptr) != SQLITE_OK) fail(db, sql);
+    for (size_t i = 0; i < binds.size(); ++i) {
+      const int at = int(i + 1);
+      if (const auto* s = std::get_if<std::string>(&binds[i])) {
+        sqlite3_bind_text(stmt_, at, s->data(), int(s->size()), SQLITE_TRANSIENT);
+      } else if (const auto* n = std::get_if<int64_t>(&binds[i])) {
+        sqlite3_bind_int64(stmt_, at, *n);
+      } else if (const auto* d = std::get_if<double>(&binds[i])) {
+        sqlite3_bind_double(stmt_, at, *d);
+      } else {
+        sqlite3_bind_null(stmt_, at);
+      }
+    }
+  }
+  ~Statement() { sqlite3_finalize(stmt_); }
+  // True while a row is available.
+  bool step() {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    fail(db_, "step");
+  }
+  int64_t integer(int col) { return sqlite3_column_int64(stmt_, col); }
+  std::string text(int col) {
+    const auto* p = sqlite3_column_text(stmt_, col);
+    return p ? std::string(reinterpret_cast<const char*>(p),
+                           size_t(sqlite3_column_bytes(stmt_, col)))
+             : std::string();
+  }
+  bool is_null(int col) { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
+
+  JobRecord record() {
+    JobRecord r;
+    r.seq = integer(0);
+    r.id = text(1);
+    r.owner = text(2);
+    r.idempotency_key = text(3);
+    r.state = parse_job_state(text(4), "state");
+    r.stage = text(5);
+    r.params = json::parse(text(6));
+    r.content_file = text(7);
+    r.style_file = text(8);
+    r.attempts = int(integer(9));
+    if (!is_null(10)) r.error = JobFailure{text(10), text(11)};
+    r.stage_seconds = json::parse(text(12));
+    r.artifacts = artifacts_from_json(json::parse(text(13)));
+    r.created_ms = integer(14);
+    r.started_ms = integer(15);
+    r.finished_ms = integer(16);
+    r.progress = sqlite3_column_double(stmt_, 17);
+    r.version = integer(18);
+    r.cancel_requested = integer(19) != 0;
+    r.worker = text(20);
+    return r;
+  }
+
+ private:
+  sqlite3* db_;
+  sqlite3_stmt* stmt_ = nullptr;
+};
+
+void exec(sqlite3* db, const std::string& sql) {
+  char* message = nullptr;
+  if (sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &message) != SQLITE_OK) {
+    const std::string text = message ? message : "unknown error";
+    sqlite3_free(message);
+    throw Error(ErrorCode::kInternal, "job store: " + sql.substr(0, 80) + ": " + text);
+  }
+}
+
+void run(sqlite3* db, const std::string& sql, const std::vector<Value>& binds) {
+  Statement(db, sql, binds).step();
+}
+
+std::vector<JobRecord> query(sqlite3* db, const std::string& where,
+                             const std::vector<Value>& binds) {
+  Statement st(db, std::string("SELECT ") + kColumns + " FROM jobs " + where, binds);
+  std::vector<JobRecord> out;
+  while (st.step()) out.push_back(st.record());
+  return out;
+}
+
+std::optional<JobRecord> query_one(sqlite3* db, const std::string& where,
+                                   const std::vector<Value>& binds) {
+  auto found = query(db, where + " LIMIT 1", binds);
+  if (found.empty()) return std::nullopt;
+  return found.front();
+}
+
+Value text_or_null(const std::optional<std::string>& text) {
+  return text ? Value(*text) : Value(nullptr);
+}
+
+std::string state_name(JobState state) {
+  return job_state_name(state);
+}
+
+}  // namespace
+
+SqliteJobStore::SqliteJobStore(const fs::path& data_dir) : data_dir_(data_dir) {
+  fs::create_directories(data_dir_ / "jobs");
+  const fs::path db_file = data_dir_ / "jobs.db";
+  if (sqlite3_open_v2(db_file.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr) !=
+      SQLITE_OK) {
+    const std::string message = db_ ? sqlite3_errmsg(db_) : "out of memory";
+    sqlite3_close(db_);
+    throw Error(ErrorCode::kInternal,
+                "job store: cannot open " + db_file.string() + ": " + message);
+  }
+  sqlite3_busy_timeout(db_, 5000);
+  // WAL + NORMAL: a committed transaction survives a killed process (not only a clean exit).
+  exec(db_, "PRAGMA journal_mode=WAL");
+  exec(db_, "PRAGMA synchronous=NORMAL");
+  migrate();
+  // Folders of submissions that died before their job was stored.
+  for (const auto& entry : fs::directory_iterator(data_dir_ / "jobs")) {
+    if (!get(entry.path().filename().string())) {
+      std::error_code ignored;
+      fs::remove_all(entry.path(), ignored);
+    }
+  }
+}
+
+SqliteJobStore::~SqliteJobStore() {
+  sqlite3_close(db_);
+}
+
+void SqliteJobStore::migrate() {
+  exec(db_,
+       "CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY,"
+       " applied_ms INTEGER NOT NULL)");
+  const int current = schema_version();
+  const int latest = int(std::size(kMigrations));
+  for (int version = current + 1; version <= latest; ++version) {
+    exec(db_, "BEGIN IMMEDIATE");
+    try {
+      // A database of the first release has jobs but no migrations table.
+      const bool old_jobs_table = version == 1 && [&] {
+        Statement st(db_, "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'jobs'", {});
+        return st.step();
+      }();
+      if (!old_jobs_table) exec(db_, kMigrations[version - 1]);
+      run(db_, "INSERT INTO schema_migrations (version, applied_ms) VALUES (?, ?)",
+          {int64_t(version), unix_ms_now()});
+      exec(db_, "COMMIT");
+    } catch (...) {
+      exec(db_, "ROLLBACK");
+      throw;
+    }
+  }
+}
+
+int SqliteJobStore::schema_version() {
+  Statement st(db_, "SELECT COALESCE(MAX(version), 0) FROM schema_migrations", {});
+  st.step();
+  return int(st.integer(0));
+}
+
+fs::path SqliteJobStore::job_dir(const std::string& id) const {
+  return data_dir_ / "jobs" / id;
+}
+
+void SqliteJobStore::remove_job_files(const std::string& id) {
+  std::error_code ignored;
+  fs::remove_all(job_dir(id), ignored);
+}
+
+InsertOutcome SqliteJobStore::insert(JobRecord& job, const std::vector<InputFile>& inputs,
+                                     int max_queued) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!job.idempotency_key.empty()) {
+      if (auto existing = query_one(db_, "WHERE owner = ? AND idempotency_key = ?",
+                                    {job.owner, job.idempotency_key})) {
+        job = *existing;
+        return InsertOutcome::kDuplicate;
+      }
+    }
+    Statement count(db_, "SELECT COUNT(*) FROM jobs WHERE state = 'queued'", {});
+    count.step();
+    if (count.integer(0) >= max_queued) return InsertOutcome::kQueueFull;
+    try {
+      const fs::path input = job_dir(job.id) / "input";
+      fs::create_directories(input);
+      for (const InputFile& file : inputs) write_file_atomic(input / file.name, file.bytes);
+      run(db_,
+          "INSERT INTO jobs (id, owner, idempotency_key, state, params, content_file,"
+          " style_file, created_ms, version) VALUES (?, ?, ?, 'queued', ?, ?, ?, ?, 1)",
+          {job.id, job.owner,
+           job.idempotency_key.empty() ? Value(nullptr) : Value(job.idempotency_key),
+           job.params.dump(), job.content_file, job.style_file, job.created_ms});
+    } catch (...) {
+      remove_job_files(job.id);
+      throw;
+    }
+    auto stored = query_one(db_, "WHERE id = ?", {job.id});
+    if (!stored) throw Error(ErrorCode::kInternal, "job store: insert of " + job.id + " lost");
+    job = *stored;
+  }
+  changes_.bump();
+  work_.bump();
+  return InsertOutcome::kInserted;
+}
+
+std::optional<JobRecord> SqliteJobStore::get(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return query_one(db_, "WHERE id = ?", {id});
+}
+
+std::optional<JobRecord> SqliteJobStore::find_idempotent(const std::string& owner,
+                                                         const std::string& key) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return query_one(db_, "WHERE owner = ? AND idempotency_key = ?", {owner, key});
+}
+
+std::vector<JobRecord> SqliteJobStore::list(const std::optional<std::string>& owner,
+                                            const std::optional<JobState>& state, int limit,
+                                            int64_t before) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::string where = "WHERE seq < ?";
+  std::vector<Value> binds = {before > 0 ? before : INT64_MAX};
+  if (owner) where += " AND owner = ?", binds.push_back(*owner);
+  if (state) where += " AND state = ?", binds.push_back(state_name(*state));
+  return query(db_, where + " ORDER BY seq DESC LIMIT " + std::to_string(limit), binds);
+}
+
+std::map<std::string, int64_t> SqliteJobStore::count_by_state() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  Statement st(db_, "SELECT state, COUNT(*) FROM jobs GROUP BY state", {});
+  std::map<std::string, int64_t> out;
+  while (st.step()) out[st.text(0)] = st.integer(1);
+  return out;
+}
+
+int64_t SqliteJobStore::queue_position(const JobRecord& job) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  Statement st(db_, "SELECT COUNT(*) FROM jobs WHERE state = 'queued' AND seq < ?", {job.seq});
+  st.step();
+  return st.integer(0);
+}
+
+void SqliteJobStore::check_writable() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  exec(db_, "BEGIN IMMEDIATE");
+  exec(db_, "ROLLBACK");
+}
+
+std::optional<JobRecord> SqliteJobStore::claim(const std::string& worker, int64_t lease_ms) {
+  std::optional<JobRecord> job;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    job = query_one(db_, "WHERE state = 'queued' ORDER BY seq", {});
+    if (!job) return std::nullopt;
+    const int64_t now = unix_ms_now();
+    run(db_,
+        "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_ms = ?,"
+        " stage = '', progress = 0, cancel_requested = 0, worker = ?, lease_until_ms = ?,"
+        " version = version + 1 WHERE id = ?",
+        {now, worker, now + lease_ms, job->id});
+    job = query_one(db_, "WHERE id = ?", {job->id});
+  }
+  changes_.bump();
+  return job;
+}
+
+bool SqliteJobStore::renew(const std::string& id, const std::string& worker, int64_t lease_ms,
+                           bool* cancel_requested) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  run(db_, "UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND state = 'running' AND worker = ?",
+      {unix_ms_now() + lease_ms, id, worker});
+  if (sqlite3_changes(db_) == 0) return false;
+  Statement st(db_, "SELECT cancel_requested FROM jobs WHERE id = ?", {id});
+  *cancel_requested = st.step() && st.integer(0) != 0;
+  return true;
+}
+
+std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
+  std::vector<ReclaimedJob> out;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto lapsed = all ? query(db_, "WHERE state = 'running' ORDER BY seq", {})
+                            : query(db_,
+                                    "WHERE state = 'running' AND lease_until_ms < ?"
+                                    " ORDER BY seq",
+                                    {unix_ms_now()});
+    for (const JobRecord& job : lapsed) {
+      std::error_code ignored;
+      fs::remove_all(job_dir(job.id) / "work", ignored);
+      const bool failed = job.attempts >= max_attempts;
+      if (failed) {
+        run(db_,
+            "UPDATE jobs SET state = 'failed', error_code = 'interrupted', error_message = ?,"
+            " worker = '', finished_ms = ?, version = version + 1 WHERE id = ?",
+            {interrupted_message(job.attempts, max_attempts), unix_ms_now(), job.id});
+      } else {
+        run(db_,
+            "UPDATE jobs SET state = 'queued', stage = '', progress = 0, started_ms = 0,"
+            " worker = '', cancel_requested = 0, version = version + 1 WHERE id = ?",
+            {job.id});
+      }
+      out.push_back({job.id, job.attempts, failed});
+    }
+  }
+  if (!out.empty()) changes_.bump(), work_.bump();
+  return out;
+}
+
+void SqliteJobStore::set_progress(const std::string& id, const std::string& stage,
+                                  double progress) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    run(db_,
+        "UPDATE jobs SET stage = ?, progress = ?, version = version + 1"
+        " WHERE id = ? AND state = 'running'",
+        {stage, progress, id});
+  }
+  changes_.bump();
+}
+
+void SqliteJobStore::release(const std::string& id, const std::string& worker) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::error_code ignored;
+    fs::remove_all(job_dir(id) / "work", ignored);
+    run(db_,
+        "UPDATE jobs SET state = 'queued', attempts = attempts - 1, stage = '', progress = 0,"
+        " started_ms = 0, worker = '', version = version + 1"
+        " WHERE id = ? AND state = 'running' AND worker = ?",
+        {id, worker});
+  }
+  changes_.bump();
+  work_.bump();
+}
+
+bool SqliteJobStore::finish(const std::string& id, const std::string& worker, const Finish& f) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!query_one(db_, "WHERE id = ? AND state = 'running' AND worker = ?", {id, worker})) {
+      return false;
+    }
+    std::error_code ignored;
+    const fs::path work = job_dir(id) / "work";
+    if (f.state == JobState::kSucceeded) {
+      // One rename publishes every artifact at once.
+      const fs::path output = job_dir(id) / "output";
+      fs::remove_all(output, ignored);
+      fs::rename(work, output);
+    } else if (f.state == JobState::kCanceled) {
+      remove_job_files(id);
+    } else {
+      fs::remove_all(work, ignored);
+    }
+    run(db_,
+        "UPDATE jobs SET state = ?, error_code = ?, error_message = ?, stage_seconds = ?,"
+        " artifacts = ?, finished_ms = ?, worker = '', progress = ?, version = version + 1"
+        " WHERE id = ?",
+        {state_name(f.state), text_or_null(f.error ? std::optional(f.error->code) : std::nullopt),
+         text_or_null(f.error ? std::optional(f.error->message) : std::nullopt),
+         f.stage_seconds.dump(), artifacts_to_json(f.artifacts).dump(), unix_ms_now(),
+         f.state == JobState::kSucceeded ? 1.0 : 0.0, id});
+  }
+  changes_.bump();
+  return true;
+}
+
+CancelOutcome SqliteJobStore::cancel(const std::string& id) {
+  CancelOutcome outcome;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto job = query_one(db_, "WHERE id = ?", {id});
+    if (!job) return CancelOutcome::kNotFound;
+    if (job->state == JobState::kQueued) {
+      remove_job_files(id);
+      run(db_,
+          "UPDATE jobs SET state = 'canceled', finished_ms = ?, version = version + 1"
+          " WHERE id = ?",
+          {unix_ms_now(), id});
+      outcome = CancelOutcome::kCanceled;
+    } else if (job->state == JobState::kRunning) {
+      run(db_, "UPDATE jobs SET cancel_requested = 1, version = version + 1 WHERE id = ?", {id});
+      outcome = CancelOutcome::kCancelRequested;
+    } else {
+      remove_job_files(id);
+      run(db_, "DELETE FROM jobs WHERE id = ?", {id});
+      outcome = CancelOutcome::kDeleted;
+    }
+  }
+  changes_.bump();
+  if (outcome == CancelOutcome::kCancelRequested) cancel_requested(id);
+  return outcome;
+}
+
+std::vector<std::string> SqliteJobStore::expire(int64_t before_ms) {
+  std::vector<std::string> ids;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    Statement st(db_,
+                 "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'canceled')"
+                 " AND finished_ms < ?",
+                 {before_ms});
+    while (st.step()) ids.push_back(st.text(0));
+    for (const std::string& id : ids) {
+      remove_job_files(id);
+      run(db_, "DELETE FROM jobs WHERE id = ?", {id});
+    }
+  }
+  if (!ids.empty()) changes_.bump();
+  return ids;
+}
+
+WorkPaths SqliteJobStore::prepare_work(const JobRecord& job) {
+  const fs::path dir = job_dir(job.id);
+  fs::remove_all(dir / "work");
+  fs::create_directories(dir / "work");
+  return {dir / "input" / job.content_file, dir / "input" / job.style_file, dir / "work"};
+}
+
+void SqliteJobStore::read_artifact(const std::string& id, const std::string& name, int64_t offset,
+                                   int64_t length,
+                                   const std::function<bool(const char*, size_t)>& sink) {
+  // `name` comes from the job's artifact table, which was checked when the job finished.
+  std::ifstream in(job_dir(id) / "output" / name, std::ios::binary);
+  if (!in || !in.seekg(offset)) {
+    throw Error(ErrorCode::kNotFound, "job " + id + " has no artifact '" + name + "' any more");
+  }
+  std::string buffer(size_t(std::min<int64_t>(length, 1 << 16)), '\0');
+  while (length > 0 && in) {
+    in.read(buffer.data(), std::streamsize(std::min<int64_t>(length, int64_t(buffer.size()))));
+    const auto got = in.gcount();
+    if (got <= 0 || !sink(buffer.data(), size_t(got))) return;
+    length -= got;
+  }
+}
+
+}  // namespace p3d::server

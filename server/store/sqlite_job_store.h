@@ -1,0 +1,61 @@
+#pragma once
+// The embedded store for one machine: job records in SQLite (WAL journal, so every accepted job
+// survives a killed process) and files under <data dir>/jobs/<id>/ (input/, work/, output/).
+// One connection, serialised by a mutex; change notifications stay in the process, which is the
+// only one using the database.
+
+#include <filesystem>
+#include <mutex>
+
+#include "server/store/job_store.h"
+
+struct sqlite3;
+
+namespace p3d::server {
+
+class SqliteJobStore final : public JobStore {
+ public:
+  // Opens or creates <data_dir>/jobs.db and upgrades its schema; removes folders of
+  // submissions that died before their record was stored.
+  explicit SqliteJobStore(const std::filesystem::path& data_dir);
+  ~SqliteJobStore() override;
+
+  InsertOutcome insert(JobRecord& job, const std::vector<InputFile>& inputs,
+                       int max_queued) override;
+  std::optional<JobRecord> get(const std::string& id) override;
+  std::optional<JobRecord> find_idempotent(const std::string& owner,
+                                           const std::string& key) override;
+  std::vector<JobRecord> list(const std::optional<std::string>& owner,
+                              const std::optional<JobState>& state, int limit,
+                              int64_t before) override;
+  std::map<std::string, int64_t> count_by_state() override;
+  int64_t queue_position(const JobRecord& job) override;
+  void check_writable() override;
+
+  std::optional<JobRecord> claim(const std::string& worker, int64_t lease_ms) override;
+  bool renew(const std::string& id, const std::string& worker, int64_t lease_ms,
+             bool* cancel_requested) override;
+  std::vector<ReclaimedJob> reclaim(bool all, int max_attempts) override;
+  void set_progress(const std::string& id, const std::string& stage, double progress) override;
+  void release(const std::string& id, const std::string& worker) override;
+  bool finish(const std::string& id, const std::string& worker, const Finish& finish) override;
+  CancelOutcome cancel(const std::string& id) override;
+  std::vector<std::string> expire(int64_t before_ms) override;
+
+  WorkPaths prepare_work(const JobRecord& job) override;
+  void read_artifact(const std::string& id, const std::string& name, int64_t offset, int64_t length,
+                     const std::function<bool(const char*, size_t)>& sink) override;
+
+  int schema_version();
+
+ private:
+  std::filesystem::path job_dir(const std::string& id) const;
+  void remove_job_files(const std::string& id);
+  void migrate();
+
+  std::filesystem::path data_dir_;
+  std::mutex mutex_;
+  sqlite3* db_ = nullptr;
+};
+
+}  // namespace p3d::server
