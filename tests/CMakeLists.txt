@@ -11,23 +11,37 @@ endif()
 # target and runs `ctest -L sanitize`.
 add_custom_target(sanitize_tests)
 
-# p3d_add_test(NAME SOURCES... LIBS ... [SANITIZE]): one gtest executable, each case a ctest
-# test; SANITIZE puts it in the sanitizer build's set.
+# A real PostgreSQL server for the tests of the shared store (tests/support/postgres_cluster.sh):
+# ctest starts it before the first test that needs it and stops it after the last.
+set(p3d_postgres_state ${PROJECT_BINARY_DIR}/postgres-test.state)
+add_test(NAME postgres_start
+  COMMAND ${PROJECT_SOURCE_DIR}/tests/support/postgres_cluster.sh start ${p3d_postgres_state})
+add_test(NAME postgres_stop
+  COMMAND ${PROJECT_SOURCE_DIR}/tests/support/postgres_cluster.sh stop ${p3d_postgres_state})
+set_tests_properties(postgres_start PROPERTIES FIXTURES_SETUP postgres TIMEOUT 120)
+set_tests_properties(postgres_stop PROPERTIES FIXTURES_CLEANUP postgres)
+
+# p3d_add_test(NAME SOURCES... LIBS ... [SANITIZE] [POSTGRES]): one gtest executable, each case a
+# ctest test; SANITIZE puts it in the sanitizer build's set; POSTGRES makes its cases need the
+# PostgreSQL fixture (tests/support/test_postgres.h).
 function(p3d_add_test name)
-  cmake_parse_arguments(ARG "SANITIZE" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "SANITIZE;POSTGRES" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
-    P3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}" P3D_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  set(labels "")
+    P3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}" P3D_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    P3D_POSTGRES_STATE="${p3d_postgres_state}")
+  set(properties ENVIRONMENT PORTRAIT3D_ASSETS_DIR=${p3d_test_assets})
   if(ARG_SANITIZE)
-    set(labels sanitize)
+    list(APPEND properties LABELS sanitize)
     add_dependencies(sanitize_tests ${name})
   endif()
+  if(ARG_POSTGRES)
+    list(APPEND properties FIXTURES_REQUIRED postgres)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT PORTRAIT3D_ASSETS_DIR=${p3d_test_assets}
-                                  LABELS "${labels}")
+                       PROPERTIES ${properties})
 endfunction()
 
 # tests/ mirrors the source tree; every folder with a CMakeLists.txt is picked up.

@@ -31,3 +31,8 @@ p3d_add_test(p3d_server_e2e_test
   SOURCES server_e2e_test.cc
   LIBS p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_e2e_test portrait3d)
+
+# Both job stores against the JobStore interface; PostgreSQL on the suite's own server.
+p3d_add_test(p3d_job_store_test POSTGRES
+  SOURCES job_store_test.cc
+  LIBS p3d_server p3d_core SQLite::SQLite3)

@@ -1,0 +1,380 @@
+// The two JobStore implementations against the interface's promises, the PostgreSQL one on a
+// real server (the ctest fixture "postgres"), several store objects on one database standing in
+// for processes on different hosts: schema migrations, admission and idempotency across
+// replicas, claims that never hand one job out twice (16 workers), leases that lapse, cancels,
+// change notifications and files that travel between them, and one janitor at a time.
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+
+#include <chrono>
+#include <fstream>
+#include <mutex>
+#include <random>
+#include <set>
+#include <thread>
+
+#include "proto/error.h"
+#include "server/job_runner.h"
+#include "server/metrics.h"
+#include "server/store/postgres_job_store.h"
+#include "server/store/sqlite_job_store.h"
+#include "tests/server/fake_job.h"
+#include "tests/support/test_postgres.h"
+
+namespace p3d::server {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using std::chrono::milliseconds;
+
+struct TempDir {
+  fs::path path = fs::temp_directory_path() / ("p3d-store-" + std::to_string(getpid()) + "-" +
+                                               std::to_string(std::random_device{}()));
+  TempDir() { fs::create_directories(path); }
+  ~TempDir() {
+    std::error_code ignored;
+    fs::remove_all(path, ignored);
+  }
+};
+
+JobRecord new_job(const std::string& id, const std::string& key = "") {
+  JobRecord job;
+  job.id = id;
+  job.owner = "owner";
+  job.idempotency_key = key;
+  job.params = {{"preset", "fast"}};
+  job.content_file = "content.png";
+  job.style_file = "style.png";
+  job.created_ms = unix_ms_now();
+  return job;
+}
+
+const std::vector<InputFile> kInputs = {{"content.png", "content bytes"},
+                                        {"style.png", "style bytes"}};
+
+std::string random_bytes(size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::string out(n, '\0');
+  for (char& c : out) c = char(rng() & 0xff);
+  return out;
+}
+
+std::string read_all(JobStore& store, const std::string& id, const std::string& name,
+                     int64_t offset, int64_t length) {
+  std::string out;
+  store.read_artifact(id, name, offset, length, [&](const char* data, size_t size) {
+    out.append(data, size);
+    return true;
+  });
+  return out;
+}
+
+// Runs `fn` until it returns true or `timeout` passes.
+template <typename Fn>
+bool eventually(Fn fn, milliseconds timeout = milliseconds(10000)) {
+  const auto until = Clock::now() + timeout;
+  while (Clock::now() < until) {
+    if (fn()) return true;
+    std::this_thread::sleep_for(milliseconds(20));
+  }
+  return fn();
+}
+
+class PostgresStoreTest : public ::testing::Test {
+ protected:
+  std::unique_ptr<PostgresJobStore> open(int connections = 4) {
+    return std::make_unique<PostgresJobStore>(url_, dir_.path, connections);
+  }
+  std::string url_ = p3d::testing::fresh_postgres_database();
+  TempDir dir_;
+};
+
+TEST_F(PostgresStoreTest, SchemaIsCreatedOnceWhenProcessesStartTogether) {
+  std::vector<std::unique_ptr<PostgresJobStore>> stores(4);
+  std::vector<std::thread> threads;
+  for (auto& store : stores) threads.emplace_back([&] { store = open(); });
+  for (auto& t : threads) t.join();
+  for (auto& store : stores) EXPECT_EQ(store->schema_version(), 1);
+  stores.clear();
+  EXPECT_EQ(open()->schema_version(), 1);  // reopened: nothing applied twice
+}
+
+TEST_F(PostgresStoreTest, AdmissionAndIdempotencyHoldAcrossReplicas) {
+  auto a = open(), b = open();
+  JobRecord first = new_job("job-a", "key-1");
+  ASSERT_EQ(a->insert(first, kInputs, 2), InsertOutcome::kInserted);
+  JobRecord retry = new_job("job-b", "key-1");
+  EXPECT_EQ(b->insert(retry, kInputs, 2), InsertOutcome::kDuplicate);
+  EXPECT_EQ(retry.id, "job-a");  // the replay gets the first job
+  JobRecord second = new_job("job-c");
+  ASSERT_EQ(b->insert(second, kInputs, 2), InsertOutcome::kInserted);
+  JobRecord third = new_job("job-d");
+  EXPECT_EQ(a->insert(third, kInputs, 2), InsertOutcome::kQueueFull);  // 2 queued, anywhere
+  EXPECT_FALSE(b->get("job-d"));
+  EXPECT_EQ(b->queue_position(*b->get("job-c")), 1);
+}
+
+// 16 workers, each with its own store (its own connections, as separate processes would have),
+// run sleeping jobs: every job runs exactly once. Prints the throughput.
+TEST_F(PostgresStoreTest, SixteenWorkersNeverClaimAJobTwice) {
+  constexpr int kWorkers = 16, kJobs = 160;
+  std::mutex mutex;
+  std::map<std::string, int> runs;
+  const JobFn sleeping = [&](const JobInput& input, const ProgressFn&, const std::atomic<bool>&) {
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      ++runs[input.output_dir.parent_path().filename().string()];
+    }
+    std::this_thread::sleep_for(milliseconds(50));
+    return JobOutcome{};
+  };
+  Metrics metrics;
+  std::vector<std::unique_ptr<PostgresJobStore>> stores;
+  std::vector<std::unique_ptr<JobRunner>> runners;
+  RunnerOptions options;
+  options.workers = 1;
+  options.queue_size = kJobs;
+  options.exclusive_store = false;
+  auto api = open();
+  for (int i = 0; i < kJobs; ++i) {
+    JobRecord job = new_job("job-" + std::to_string(1000 + i));
+    ASSERT_EQ(api->insert(job, kInputs, kJobs), InsertOutcome::kInserted);
+  }
+  const auto started = Clock::now();
+  for (int i = 0; i < kWorkers; ++i) {
+    stores.push_back(open(2));
+    runners.push_back(std::make_unique<JobRunner>(*stores.back(), sleeping, options, metrics));
+    runners.back()->start();
+  }
+  ASSERT_TRUE(
+      eventually([&] { return api->count_by_state()["succeeded"] == kJobs; }, milliseconds(60000)));
+  const double seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  for (auto& runner : runners) runner->shutdown(milliseconds(0));
+  EXPECT_EQ(runs.size(), size_t(kJobs));
+  for (const auto& [id, count] : runs) EXPECT_EQ(count, 1) << id;
+  for (const JobRecord& job : api->list(std::nullopt, std::nullopt, kJobs, 0)) {
+    EXPECT_EQ(job.attempts, 1) << job.id;
+  }
+  std::printf("%d workers ran %d jobs of 50 ms in %.2f s: %.0f jobs/s (ideal %.0f)\n", kWorkers,
+              kJobs, seconds, kJobs / seconds, kWorkers / 0.05);
+}
+
+// The bare queue: 16 threads with their own stores claim and finish 800 empty jobs.
+TEST_F(PostgresStoreTest, ClaimThroughputOfSixteenClaimers) {
+  constexpr int kClaimers = 16, kJobs = 800;
+  auto api = open();
+  for (int i = 0; i < kJobs; ++i) {
+    JobRecord job = new_job("job-" + std::to_string(10000 + i));
+    ASSERT_EQ(api->insert(job, {}, kJobs), InsertOutcome::kInserted);
+  }
+  std::vector<std::unique_ptr<PostgresJobStore>> stores;
+  for (int i = 0; i < kClaimers; ++i) stores.push_back(open(1));
+  std::mutex mutex;
+  std::multiset<std::string> claimed;
+  const auto started = Clock::now();
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kClaimers; ++i) {
+    threads.emplace_back([&, i] {
+      const std::string worker = "claimer-" + std::to_string(i);
+      while (auto job = stores[size_t(i)]->claim(worker, 10000)) {
+        stores[size_t(i)]->finish(job->id, worker, Finish{});
+        std::lock_guard<std::mutex> lock(mutex);
+        claimed.insert(job->id);
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  const double seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  EXPECT_EQ(claimed.size(), size_t(kJobs));
+  EXPECT_EQ(std::set<std::string>(claimed.begin(), claimed.end()).size(), size_t(kJobs));
+  std::printf("%d claimers: %d claims + finishes in %.2f s: %.0f jobs/s\n", kClaimers, kJobs,
+              seconds, kJobs / seconds);
+}
+
+TEST_F(PostgresStoreTest, ALapsedLeaseRequeuesThenFailsAfterTheLastAttempt) {
+  auto a = open(), b = open();
+  JobRecord job = new_job("job-lease");
+  ASSERT_EQ(a->insert(job, kInputs, 10), InsertOutcome::kInserted);
+  ASSERT_TRUE(a->claim("worker-a", 300));
+  bool cancel = true;
+  EXPECT_TRUE(a->renew("job-lease", "worker-a", 300, &cancel));
+  EXPECT_FALSE(cancel);
+  EXPECT_TRUE(b->reclaim(false, 2).empty());  // still held
+  std::this_thread::sleep_for(milliseconds(400));
+  const auto requeued = b->reclaim(false, 2);
+  ASSERT_EQ(requeued.size(), 1u);
+  EXPECT_FALSE(requeued[0].failed);
+  EXPECT_EQ(b->get("job-lease")->state, JobState::kQueued);
+  // The first holder is told it lost the job, and cannot finish it.
+  EXPECT_FALSE(a->renew("job-lease", "worker-a", 300, &cancel));
+  EXPECT_FALSE(a->finish("job-lease", "worker-a", Finish{}));
+  const auto second = b->claim("worker-b", 300);
+  ASSERT_TRUE(second);
+  EXPECT_EQ(second->attempts, 2);
+  std::this_thread::sleep_for(milliseconds(400));
+  const auto failed = a->reclaim(false, 2);
+  ASSERT_EQ(failed.size(), 1u);
+  EXPECT_TRUE(failed[0].failed);
+  const JobRecord end = *a->get("job-lease");
+  EXPECT_EQ(end.state, JobState::kFailed);
+  ASSERT_TRUE(end.error);
+  EXPECT_EQ(end.error->code, "interrupted");
+}
+
+// A runner on store A runs the job; DELETE arrives through store B (another replica).
+TEST_F(PostgresStoreTest, ACancelOnOneReplicaStopsTheJobOnAnotherWithinTwoSeconds) {
+  auto a = open(), b = open();
+  Metrics metrics;
+  RunnerOptions options;
+  options.exclusive_store = false;
+  const JobFn waits_for_cancel = [](const JobInput&, const ProgressFn& progress,
+                                    const std::atomic<bool>& cancel) {
+    progress({"texture", 1, 100, 0.01});
+    const auto until = Clock::now() + std::chrono::seconds(20);
+    while (!cancel && Clock::now() < until) std::this_thread::sleep_for(milliseconds(5));
+    if (cancel) throw Error(ErrorCode::kCanceled, "canceled");
+    return JobOutcome{};
+  };
+  JobRunner worker(*a, waits_for_cancel, options, metrics);
+  worker.start();
+  JobRecord job = new_job("job-cancel");
+  ASSERT_EQ(b->insert(job, kInputs, 10), InsertOutcome::kInserted);
+  ASSERT_TRUE(eventually([&] { return b->get("job-cancel")->progress > 0; }));
+  const uint64_t seen = b->changes().count();
+  const auto asked = Clock::now();
+  EXPECT_EQ(b->cancel("job-cancel"), CancelOutcome::kCancelRequested);
+  ASSERT_TRUE(eventually([&] { return b->get("job-cancel")->state == JobState::kCanceled; },
+                         milliseconds(2000)));
+  const double latency = std::chrono::duration<double>(Clock::now() - asked).count();
+  EXPECT_NE(b->changes().count(), seen);  // B heard about it through NOTIFY
+  std::printf("canceled on the other replica's worker after %.3f s\n", latency);
+  worker.shutdown(milliseconds(0));
+}
+
+TEST_F(PostgresStoreTest, ChangesAndNewJobsReachEveryStore) {
+  auto a = open(), b = open();
+  const uint64_t changes = b->changes().count(), work = b->work().count();
+  JobRecord job = new_job("job-feed");
+  ASSERT_EQ(a->insert(job, kInputs, 10), InsertOutcome::kInserted);
+  EXPECT_NE(b->work().wait(work, milliseconds(3000)), work);
+  ASSERT_TRUE(a->claim("worker-a", 10000));
+  const uint64_t before_progress = b->changes().wait(changes, milliseconds(3000));
+  EXPECT_NE(before_progress, changes);
+  a->set_progress("job-feed", "texture", 0.5);
+  EXPECT_NE(b->changes().wait(before_progress, milliseconds(3000)), before_progress);
+  const JobRecord seen = *b->get("job-feed");
+  EXPECT_EQ(seen.stage, "texture");
+  EXPECT_DOUBLE_EQ(seen.progress, 0.5);
+  EXPECT_GT(seen.version, job.version);
+  std::mutex mutex;
+  std::vector<std::string> told;
+  a->on_cancel([&](const std::string& id) {
+    std::lock_guard<std::mutex> lock(mutex);
+    told.push_back(id);
+  });
+  EXPECT_EQ(b->cancel("job-feed"), CancelOutcome::kCancelRequested);
+  EXPECT_TRUE(eventually([&] {
+    std::lock_guard<std::mutex> lock(mutex);
+    return told == std::vector<std::string>{"job-feed"};
+  }));
+  a->on_cancel(nullptr);
+}
+
+// Inputs go in through one replica and come out on a worker; results larger than a chunk come
+// back whole and in ranges through another.
+TEST_F(PostgresStoreTest, FilesTravelBetweenStoresAndStreamInRanges) {
+  auto api = open(), worker = open(), other = open();
+  const std::string content = random_bytes(1500000, 1), style = random_bytes(10, 2);
+  JobRecord job = new_job("job-files");
+  ASSERT_EQ(api->insert(job, {{"content.png", content}, {"style.png", style}}, 10),
+            InsertOutcome::kInserted);
+  ASSERT_TRUE(worker->claim("w", 10000));
+  const WorkPaths paths = worker->prepare_work(job);
+  std::ifstream in(paths.content, std::ios::binary);
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), content);
+  EXPECT_TRUE(fs::is_empty(paths.work_dir));
+  const std::string model = random_bytes(2500000, 3);
+  std::ofstream(paths.work_dir / "model.glb", std::ios::binary) << model;
+  std::ofstream(paths.work_dir / "result.json", std::ios::binary) << "";
+  Finish done;
+  done.artifacts = {{"model.glb", int64_t(model.size()), "x"}, {"result.json", 0, "y"}};
+  ASSERT_TRUE(worker->finish("job-files", "w", done));
+  EXPECT_FALSE(fs::exists(paths.work_dir));  // the worker's scratch copy is gone
+  EXPECT_EQ(read_all(*other, "job-files", "model.glb", 0, int64_t(model.size())), model);
+  const int64_t across = (1 << 20) - 7;  // a range over a chunk boundary
+  EXPECT_EQ(read_all(*other, "job-files", "model.glb", across, 100), model.substr(across, 100));
+  EXPECT_EQ(read_all(*other, "job-files", "model.glb", 2400000, 200000), model.substr(2400000));
+  EXPECT_EQ(read_all(*other, "job-files", "result.json", 0, 0), "");
+  EXPECT_THROW(read_all(*other, "job-files", "views/0.png", 0, 1), Error);
+  EXPECT_EQ(other->cancel("job-files"), CancelOutcome::kDeleted);
+  EXPECT_THROW(read_all(*other, "job-files", "model.glb", 0, 1), Error);
+}
+
+TEST_F(PostgresStoreTest, OneJanitorExpiresEachJobOnce) {
+  auto a = open(), b = open();
+  for (int i = 0; i < 20; ++i) {
+    JobRecord job = new_job("old-" + std::to_string(i));
+    ASSERT_EQ(a->insert(job, kInputs, 100), InsertOutcome::kInserted);
+    ASSERT_TRUE(a->claim("w", 10000));
+    ASSERT_TRUE(a->finish(job.id, "w", Finish{}));
+  }
+  std::vector<std::string> by_a, by_b;
+  const int64_t later = unix_ms_now() + 1000;
+  std::thread ta([&] {
+    for (int i = 0; i < 5; ++i) {
+      for (auto& id : a->expire(later)) by_a.push_back(id);
+    }
+  });
+  std::thread tb([&] {
+    for (int i = 0; i < 5; ++i) {
+      for (auto& id : b->expire(later)) by_b.push_back(id);
+    }
+  });
+  ta.join();
+  tb.join();
+  std::set<std::string> all(by_a.begin(), by_a.end());
+  all.insert(by_b.begin(), by_b.end());
+  EXPECT_EQ(by_a.size() + by_b.size(), 20u);
+  EXPECT_EQ(all.size(), 20u);
+  EXPECT_TRUE(a->count_by_state().empty());
+}
+
+// A database written by the first release (no migrations table, no lease columns) is upgraded
+// in place and its jobs read back.
+TEST(SqliteStoreTest, UpgradesADatabaseOfTheFirstRelease) {
+  TempDir dir;
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((dir.path / "jobs.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db,
+                         "CREATE TABLE jobs (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT "
+                         "NULL UNIQUE, owner TEXT NOT NULL, idempotency_key TEXT, state TEXT NOT "
+                         "NULL, stage TEXT NOT NULL DEFAULT '', params TEXT NOT NULL, "
+                         "content_file TEXT NOT NULL, style_file TEXT NOT NULL, attempts INTEGER "
+                         "NOT NULL DEFAULT 0, error_code TEXT, error_message TEXT, stage_seconds "
+                         "TEXT NOT NULL DEFAULT '{}', artifacts TEXT NOT NULL DEFAULT '[]', "
+                         "created_ms INTEGER NOT NULL, started_ms INTEGER NOT NULL DEFAULT 0, "
+                         "finished_ms INTEGER NOT NULL DEFAULT 0);"
+                         "INSERT INTO jobs (id, owner, state, params, content_file, style_file, "
+                         "created_ms) VALUES ('old', '', 'queued', '{}', 'c.png', 's.png', 5);",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  fs::create_directories(dir.path / "jobs" / "old" / "input");  // its files survive the upgrade
+  SqliteJobStore store(dir.path);
+  EXPECT_EQ(store.schema_version(), 2);
+  const auto job = store.get("old");
+  ASSERT_TRUE(job);
+  EXPECT_EQ(job->state, JobState::kQueued);
+  EXPECT_EQ(job->version, 1);
+  EXPECT_EQ(job->created_ms, 5);
+  const auto claimed = store.claim("me", 1000);
+  ASSERT_TRUE(claimed);
+  EXPECT_EQ(claimed->id, "old");
+  EXPECT_EQ(claimed->attempts, 1);
+  EXPECT_TRUE(fs::exists(dir.path / "jobs" / "old"));
+}
+
+}  // namespace
+}  // namespace p3d::server
