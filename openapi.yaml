@@ -124,8 +124,17 @@ paths:
       summary: Server-Sent Events with the job's state and progress until it ends
       description: |
         Each event is `event: state` (the state changed) or `event: progress`, with the job
-        resource as JSON in `data`. The stream ends after the job reaches a final state.
-        Comment lines (`: keep-alive`) keep idle streams open.
+        resource as JSON in `data` and the job's version in `id` (it grows with every change of
+        the job, on every replica). The stream ends after the job reaches a final state.
+        Comment lines (`: keep-alive`) keep idle streams open. A client that reconnects, to
+        this server or to another replica of the same store, sends the last id it saw as
+        `Last-Event-ID` and gets only what is newer.
+      parameters:
+        - name: Last-Event-ID
+          in: header
+          required: false
+          description: The id of the last event received; the snapshot it names is not sent again.
+          schema: {type: string, pattern: '^[0-9]+$'}
       responses:
         '200':
           description: The event stream.

@@ -3,7 +3,10 @@
 # runs, one keep-alive connection on /healthz (a per-request stall shows there), plus the resident
 # memory of the idle server (models loaded) and its peak while the job runs.
 # Usage: server/bench/bench_server.sh [DURATION_S] [CONNECTIONS]
-#   env PORTRAIT3D_BUILD_DIR (default ./build), PRESET (default fast)
+#   env PORTRAIT3D_BUILD_DIR (default ./build), PRESET (default fast),
+#   MODE=single (default: one `serve` with the embedded store) or MODE=replica (a throwaway
+#   PostgreSQL server, an API replica `serve --workers 0` and one `worker` process, all on this
+#   machine; the API replica is measured)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 exe=${PORTRAIT3D_BUILD_DIR:-$root/build}/portrait3d
@@ -15,18 +18,42 @@ photos=$root/.deps/test-photos
 [ -f "$photos/grace_hopper.jpg" ] || "$root/deploy/install_test_data.sh"
 command -v wrk >/dev/null || { echo "bench: wrk missing (deploy/test-packages.txt)" >&2; exit 1; }
 
+mode=${MODE:-single}
+
 work=$(mktemp -d)
 server_pid=
+worker_pid=
 cleanup() {
   [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null && wait "$server_pid" 2>/dev/null
+  [ -n "$worker_pid" ] && kill "$worker_pid" 2>/dev/null && wait "$worker_pid" 2>/dev/null
+  [ -f "$work/postgres.state" ] && "$root/tests/support/postgres_cluster.sh" stop "$work/postgres.state" >/dev/null
   rm -rf "$work"
 }
 trap cleanup EXIT
 
 source "$root/server/bench/start_server.sh"
-start_server "$work/serve.log" --data-dir "$work/data"
 rss_kib() { awk -v f="$2" '$1 == f":" {print $2}' "/proc/$1/status"; }
-idle_rss=$(rss_kib "$server_pid" VmRSS)
+case $mode in
+  single)
+    start_server "$work/serve.log" --data-dir "$work/data"
+    compute_pid=$server_pid
+    ;;
+  replica)
+    "$root/tests/support/postgres_cluster.sh" start "$work/postgres.state" >/dev/null
+    store=$(tail -n 1 "$work/postgres.state")
+    start_server "$work/serve.log" --data-dir "$work/api" --workers 0 --store "$store"
+    "$exe" worker --store "$store" --data-dir "$work/worker" --health-port 0 >"$work/worker.log" 2>&1 &
+    worker_pid=$!
+    for _ in $(seq 1 600); do
+      grep -q 'listening on' "$work/worker.log" && break
+      kill -0 "$worker_pid" 2>/dev/null || { cat "$work/worker.log" >&2; exit 1; }
+      sleep 0.1
+    done
+    compute_pid=$worker_pid
+    ;;
+  *) echo "bench: MODE is single or replica" >&2; exit 2 ;;
+esac
+idle_rss=$(rss_kib "$compute_pid" VmRSS)
 
 # wrk_figures FILE: "requests/s: R   p50: A   p99: B   errors: E" of a wrk --latency report.
 wrk_figures() {
@@ -47,7 +74,7 @@ for _ in $(seq 1 600); do
 done
 wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/jobs/$id" >"$work/wrk.txt"
 state=$(job_state)
-peak_rss=$(rss_kib "$server_pid" VmHWM)
+peak_rss=$(rss_kib "$compute_pid" VmHWM)
 
 # The same request with nothing computing: cancel the job, wait until it has stopped.
 curl -fsS -X DELETE "$base/v1/jobs/$id" >/dev/null || true
@@ -57,8 +84,8 @@ for _ in $(seq 1 600); do
 done
 wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/jobs/$id" >"$work/wrk-idle.txt"
 
-echo "GET /v1/jobs/{id} ($connections connections, ${duration}s each):"
+echo "mode $mode; GET /v1/jobs/{id} ($connections connections, ${duration}s each):"
 echo "  while a $preset job runs (job $state at the end): $(wrk_figures "$work/wrk.txt")"
 echo "  with no job running:                  $(wrk_figures "$work/wrk-idle.txt")"
 echo "GET /healthz on one keep-alive connection: $(wrk_figures "$work/healthz.txt")"
-echo "idle RSS with models loaded: $((idle_rss / 1024)) MiB; peak RSS with one busy worker: $((peak_rss / 1024)) MiB"
+echo "process running the job ($mode): idle RSS with models loaded $((idle_rss / 1024)) MiB; peak RSS with one busy worker $((peak_rss / 1024)) MiB"
