@@ -17,23 +17,29 @@ COPY . .
 RUN deploy/setup.sh && rm -rf .deps/npm
 
 # Run as an unprivileged user; jobs and files live in a volume.
-RUN useradd --system --uid 10001 --create-home --home-dir /var/lib/portrait3d portrait3d \
+RUN groupadd --system --gid 10001 portrait3d \
+ && useradd --system --uid 10001 --gid 10001 --create-home --home-dir /var/lib/portrait3d portrait3d \
  && mkdir -p /var/lib/portrait3d/data && chown -R portrait3d:portrait3d /var/lib/portrait3d
 USER portrait3d
 
-# Every setting is an environment variable (`portrait3d serve --help` lists them). The grace
-# period stays under `docker stop`'s default 10 s so running jobs are requeued, not killed.
+# Every setting is an environment variable (`portrait3d serve --help` and `portrait3d worker
+# --help` list them). The grace period stays under `docker stop`'s default 10 s so running jobs
+# are requeued, not killed. The same image runs `worker` (distributed mode): its health
+# endpoints listen on PORTRAIT3D_HEALTH_PORT.
 ENV PORTRAIT3D_HOST=0.0.0.0 \
     PORTRAIT3D_PORT=8080 \
+    PORTRAIT3D_HEALTH_HOST=0.0.0.0 \
+    PORTRAIT3D_HEALTH_PORT=8081 \
     PORTRAIT3D_DATA_DIR=/var/lib/portrait3d/data \
     PORTRAIT3D_ASSETS_DIR=/opt/portrait3d/assets \
     PORTRAIT3D_SHUTDOWN_GRACE=8s
 VOLUME ["/var/lib/portrait3d/data"]
 EXPOSE 8080
 
-# bash's /dev/tcp needs no extra package (the image has no curl).
+# bash's /dev/tcp needs no extra package (the image has no curl). The API's port, or a worker's
+# health port when the container runs `worker`.
 HEALTHCHECK --interval=30s --timeout=5s --start-period=120s --retries=3 \
-  CMD ["bash", "-c", "exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /healthz HTTP/1.0\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 '"]
+  CMD ["bash", "-c", "for port in 8080 8081; do (exec 3<>/dev/tcp/127.0.0.1/$port && printf 'GET /healthz HTTP/1.0\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 ') 2>/dev/null && exit 0; done; exit 1"]
 
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["/opt/portrait3d/build/portrait3d"]

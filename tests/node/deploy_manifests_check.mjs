@@ -1191,7 +1191,7 @@ function selfCheck(model) {
     [
       "worker health host on loopback",
       /health-host must be 0\.0\.0\.0/,
-      (m) => worker(m).env.splice(worker(m).env.indexOf(env(worker(m), "PORTRAIT3D_HEALTH_HOST")), 1),
+      (m) => (env(worker(m), "PORTRAIT3D_HEALTH_HOST").value = "127.0.0.1"),
     ],
     [
       "image other than portrait3d:latest",
