@@ -84,16 +84,21 @@ void JobRunner::start() {
   if (options_.workers > 0) heartbeat_ = std::thread([this] { heartbeat_loop(); });
 }
 
-void JobRunner::recover() {
-  for (const ReclaimedJob& job : store_.reclaim(true, options_.max_attempts)) {
+void JobRunner::reclaim(bool at_start) {
+  // At start these are the previous process's jobs; later, those of workers that went silent.
+  const char* what = at_start ? "interrupted job" : "job of a lost worker";
+  for (const ReclaimedJob& job : store_.reclaim(at_start, options_.max_attempts)) {
     LogJobScope scope(job.id);
     if (job.failed) {
-      spdlog::warn("interrupted job failed: {}",
-                   interrupted_message(job.attempts, options_.max_attempts));
+      spdlog::warn("{} failed: {}", what, interrupted_message(job.attempts, options_.max_attempts));
     } else {
-      spdlog::warn("interrupted job requeued after attempt {}", job.attempts);
+      spdlog::warn("{} requeued after attempt {}", what, job.attempts);
     }
   }
+}
+
+void JobRunner::recover() {
+  reclaim(true);
   const int64_t queued = queue_depth();
   if (queued > 0) spdlog::info("recovered {} queued jobs", queued);
 }
@@ -400,16 +405,7 @@ void JobRunner::expire() {
     LogJobScope scope(id);
     spdlog::info("finished job expired");
   }
-  if (options_.exclusive_store) return;
-  for (const ReclaimedJob& job : store_.reclaim(false, options_.max_attempts)) {
-    LogJobScope scope(job.id);
-    if (job.failed) {
-      spdlog::warn("job of a lost worker failed: {}",
-                   interrupted_message(job.attempts, options_.max_attempts));
-    } else {
-      spdlog::warn("job of a lost worker requeued after attempt {}", job.attempts);
-    }
-  }
+  if (!options_.exclusive_store) reclaim(false);
 }
 
 void JobRunner::janitor_loop() {

@@ -110,6 +110,7 @@ class JobRunner {
                   const std::filesystem::path& work, const JobOutcome* outcome,
                   const std::optional<JobFailure>& failure);
   void recover();
+  void reclaim(bool at_start);
   void expire();
   JobView to_view(const JobRecord& record);
   int64_t lease_ms() const;

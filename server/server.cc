@@ -31,6 +31,11 @@ void Server::start() {
                 "--store: a worker process needs a shared store (postgresql://...); with the "
                 "embedded store, `serve` runs the workers");
   }
+  if (role_ == Role::kApi && !shared && config_.workers == 0) {
+    spdlog::warn(
+        "--workers 0 with the embedded store: jobs are queued but nothing runs them "
+        "until a serve with workers opens this data dir");
+  }
   store_ = open_job_store(config_.store, config_.data_dir);
   metrics_ = std::make_unique<Metrics>();
   RunnerOptions options;
