@@ -288,6 +288,34 @@ TEST_F(ServerTest, EventsStreamProgressUntilTheJobEnds) {
   EXPECT_NE(stream.find("event: progress"), std::string::npos);
 }
 
+// Every event has an id, growing; a client reconnecting with Last-Event-ID gets only newer ones
+// (nothing at all once it has seen the end).
+TEST_F(ServerTest, EventIdsGrowAndLastEventIdResumesAfterThem) {
+  start();
+  const std::string id = submit(R"({"iterations": 10})");
+  const std::string path = "/v1/jobs/" + id + "/events";
+  auto read_ids = [&](const httplib::Headers& headers) {
+    std::string stream;
+    auto res = client_->Get(path.c_str(), headers, [&](const char* data, size_t n) {
+      stream.append(data, n);
+      return stream.size() < (1 << 20);
+    });
+    EXPECT_TRUE(res && res->status == 200);
+    std::vector<int64_t> ids;
+    for (size_t at = 0; (at = stream.find("\nid: ", at)) != std::string::npos; ++at) {
+      ids.push_back(std::stoll(stream.substr(at + 5)));
+    }
+    return ids;
+  };
+  const std::vector<int64_t> all = read_ids({});
+  ASSERT_GE(all.size(), 3u);
+  for (size_t i = 1; i < all.size(); ++i) EXPECT_GT(all[i], all[i - 1]);
+  EXPECT_TRUE(read_ids({{"Last-Event-ID", std::to_string(all.back())}}).empty());
+  const std::vector<int64_t> older = read_ids({{"Last-Event-ID", std::to_string(all.front())}});
+  ASSERT_EQ(older.size(), 1u);  // the job has ended: its final snapshot, once
+  EXPECT_EQ(older[0], all.back());
+}
+
 // Found by the soak test: streams on a queued job whose clients had gone held their slots until
 // a 15 s keep-alive; every slot was taken and new clients got 503 meanwhile.
 TEST_F(ServerTest, EventStreamSlotsOfClientsThatLeftComeFreeWithinSeconds) {
