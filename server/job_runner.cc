@@ -211,7 +211,7 @@ std::optional<ArtifactInfo> JobRunner::artifact(const std::string& id,
 void JobRunner::read_artifact(const std::string& id, const ArtifactInfo& artifact, int64_t offset,
                               int64_t length,
                               const std::function<bool(const char*, size_t)>& sink) {
-  store_.read_artifact(id, artifact.name, offset, length, sink);
+  store_.read_file(id, JobStore::FileKind::kArtifact, artifact.name, offset, length, sink);
 }
 
 uint64_t JobRunner::wait_for_change(uint64_t seen, std::chrono::milliseconds timeout) {
@@ -324,7 +324,8 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
       if (!new_stage && permille == running->progress_permille) return;
       running->stage = p.stage;
       running->progress_permille = permille;
-      store_.set_progress(job.id, p.stage, std::clamp(p.fraction, 0.0, 1.0));
+      store_.set_progress(job.id, p.stage, std::clamp(p.fraction, 0.0, 1.0),
+                          json{{"step", p.step}, {"steps", p.steps}});
       if (new_stage) spdlog::info("stage {}", p.stage);
     };
     const JobOutcome outcome = job_fn_(input, progress, running->cancel);

@@ -32,6 +32,7 @@ struct JobRecord {
   JobState state = JobState::kQueued;
   std::string stage;
   double progress = 0;  // 0..1 while running
+  nlohmann::json live;  // while running: the pipeline's last report (JobProgress as JSON)
   int64_t version = 0;  // bumped by every change: the id of the job's events
   bool cancel_requested = false;
   std::string worker;                                // holder of the lease while running
@@ -122,7 +123,9 @@ class JobStore {
   // Running jobs whose lease lapsed (every running job when `all`: the embedded store's owner
   // restarting) go back to the queue, or fail as "interrupted" after `max_attempts`.
   virtual std::vector<ReclaimedJob> reclaim(bool all, int max_attempts) = 0;
-  virtual void set_progress(const std::string& id, const std::string& stage, double progress) = 0;
+  // `live`: the pipeline's report as JSON, for clients (null = none).
+  virtual void set_progress(const std::string& id, const std::string& stage, double progress,
+                            const nlohmann::json& live) = 0;
   // Back to the queue without counting the attempt (a shutdown cut it short).
   virtual void release(const std::string& id, const std::string& worker) = 0;
   // Ends a running job held by `worker`: publishes the succeeded job's artifacts from its work
@@ -139,11 +142,16 @@ class JobStore {
   // Local paths for a claimed job: its inputs (fetched when they live elsewhere), an empty
   // work dir.
   virtual WorkPaths prepare_work(const JobRecord& job) = 0;
-  // Streams bytes [offset, offset + length) of a published artifact to `sink` (false = stop).
+  // A picture the running job has just (re)written in its work dir (JobProgress::pictures):
+  // made readable by every process until the job ends.
+  virtual void publish_live_file(const std::string& id, const std::string& name) = 0;
+  // Streams bytes [offset, offset + length) of a published artifact (kArtifact) or of the
+  // latest live picture (kLive) to `sink` (false = stop); returns the bytes' total size.
   // Throws kNotFound when the job or the file is gone.
-  virtual void read_artifact(const std::string& id, const std::string& name, int64_t offset,
-                             int64_t length,
-                             const std::function<bool(const char*, size_t)>& sink) = 0;
+  enum class FileKind { kArtifact, kLive };
+  virtual int64_t read_file(const std::string& id, FileKind kind, const std::string& name,
+                            int64_t offset, int64_t length,
+                            const std::function<bool(const char*, size_t)>& sink) = 0;
 
   // --- notifications ---------------------------------------------------------------------------
   ChangeFeed& changes() { return changes_; }  // any job changed, here or in another process

@@ -24,7 +24,7 @@ constexpr int64_t kJanitorLock = 0x70336403;
 constexpr const char* kColumns =
     "seq, id, owner, COALESCE(idempotency_key, ''), state, stage, params, content_file, "
     "style_file, attempts, error_code, error_message, stage_seconds, artifacts, created_ms, "
-    "started_ms, finished_ms, progress, version, cancel_requested, worker";
+    "started_ms, finished_ms, progress, version, cancel_requested, worker, live";
 
 // One step per release that changed the schema; see SqliteJobStore for the rules.
 const char* const kMigrations[] = {
@@ -32,7 +32,8 @@ const char* const kMigrations[] = {
     "CREATE TABLE jobs ("
     " seq BIGSERIAL PRIMARY KEY, id TEXT NOT NULL UNIQUE, owner TEXT NOT NULL,"
     " idempotency_key TEXT, state TEXT NOT NULL, stage TEXT NOT NULL DEFAULT '',"
-    " progress DOUBLE PRECISION NOT NULL DEFAULT 0, version BIGINT NOT NULL DEFAULT 1,"
+    " progress DOUBLE PRECISION NOT NULL DEFAULT 0, live TEXT NOT NULL DEFAULT 'null',"
+    " version BIGINT NOT NULL DEFAULT 1,"
     " cancel_requested BOOLEAN NOT NULL DEFAULT false, worker TEXT NOT NULL DEFAULT '',"
     " lease_until TIMESTAMPTZ, params TEXT NOT NULL, content_file TEXT NOT NULL,"
     " style_file TEXT NOT NULL, attempts INTEGER NOT NULL DEFAULT 0, error_code TEXT,"
@@ -73,6 +74,7 @@ JobRecord to_record(const pqxx::row& row) {
   r.version = row[18].as<int64_t>();
   r.cancel_requested = row[19].as<bool>();
   r.worker = row[20].as<std::string>();
+  r.live = json::parse(row[21].as<std::string>());
   return r;
 }
 
@@ -387,7 +389,8 @@ std::optional<JobRecord> PostgresJobStore::claim(const std::string& worker, int6
     pqxx::work tx(c);
     auto job = first_record(tx.exec_params(
         std::string("UPDATE jobs SET state = 'running', attempts = attempts + 1,"
-                    " started_ms = $2, stage = '', progress = 0, cancel_requested = false,"
+                    " started_ms = $2, stage = '', progress = 0, live = 'null',"
+                    " cancel_requested = false,"
                     " worker = $1, lease_until = ") +
             kLeaseUntil +
             ", version = version + 1 WHERE id = (SELECT id FROM jobs WHERE state = 'queued'"
@@ -432,11 +435,13 @@ std::vector<ReclaimedJob> PostgresJobStore::reclaim(bool all, int max_attempts) 
             job.id, interrupted_message(job.attempts, max_attempts), unix_ms_now());
       } else {
         tx.exec_params(
-            "UPDATE jobs SET state = 'queued', stage = '', progress = 0, started_ms = 0,"
-            " worker = '', cancel_requested = false, version = version + 1 WHERE id = $1",
+            "UPDATE jobs SET state = 'queued', stage = '', progress = 0, live = 'null',"
+            " started_ms = 0, worker = '', cancel_requested = false, version = version + 1"
+            " WHERE id = $1",
             job.id);
         notify(tx, "p3d_queue", job.id);
       }
+      tx.exec_params("DELETE FROM job_files WHERE job_id = $1 AND kind = 'live'", job.id);
       notify(tx, "p3d_changes", job.id);
       out.push_back(job);
     }
@@ -446,14 +451,14 @@ std::vector<ReclaimedJob> PostgresJobStore::reclaim(bool all, int max_attempts) 
 }
 
 void PostgresJobStore::set_progress(const std::string& id, const std::string& stage,
-                                    double progress) {
+                                    double progress, const json& live) {
   pool_->with([&](pqxx::connection& c) {
     pqxx::nontransaction q(c);
     q.exec_params(
-        "WITH changed AS (UPDATE jobs SET stage = $2, progress = $3, version = version + 1"
-        " WHERE id = $1 AND state = 'running' RETURNING id)"
+        "WITH changed AS (UPDATE jobs SET stage = $2, progress = $3, live = $4,"
+        " version = version + 1 WHERE id = $1 AND state = 'running' RETURNING id)"
         " SELECT pg_notify('p3d_changes', id) FROM changed",
-        id, stage, progress);
+        id, stage, progress, live.dump());
   });
 }
 
@@ -462,10 +467,11 @@ void PostgresJobStore::release(const std::string& id, const std::string& worker)
     pqxx::work tx(c);
     const auto r = tx.exec_params(
         "UPDATE jobs SET state = 'queued', attempts = attempts - 1, stage = '', progress = 0,"
-        " started_ms = 0, worker = '', version = version + 1"
+        " live = 'null', started_ms = 0, worker = '', version = version + 1"
         " WHERE id = $1 AND state = 'running' AND worker = $2 RETURNING id",
         id, worker);
     if (!r.empty()) {
+      tx.exec_params("DELETE FROM job_files WHERE job_id = $1 AND kind = 'live'", id);
       notify(tx, "p3d_queue", id);
       notify(tx, "p3d_changes", id);
     }
@@ -483,6 +489,7 @@ bool PostgresJobStore::finish(const std::string& id, const std::string& worker, 
         "SELECT 1 FROM jobs WHERE id = $1 AND state = 'running' AND worker = $2 FOR UPDATE", id,
         worker);
     if (mine.empty()) return false;
+    tx.exec_params("DELETE FROM job_files WHERE job_id = $1 AND kind = 'live'", id);
     if (f.state == JobState::kSucceeded) {
       for (const ArtifactInfo& a : f.artifacts) {
         std::ifstream in(work / a.name, std::ios::binary);
@@ -495,7 +502,7 @@ bool PostgresJobStore::finish(const std::string& id, const std::string& worker, 
     tx.exec_params(
         "UPDATE jobs SET state = $2, error_code = NULLIF($3, ''), error_message = NULLIF($4, ''),"
         " stage_seconds = $5, artifacts = $6, finished_ms = $7, worker = '', progress = $8,"
-        " version = version + 1 WHERE id = $1",
+        " live = 'null', version = version + 1 WHERE id = $1",
         id, std::string(job_state_name(f.state)), f.error ? f.error->code : std::string(),
         f.error ? f.error->message : std::string(), f.stage_seconds.dump(),
         artifacts_to_json(f.artifacts).dump(), unix_ms_now(),
@@ -585,35 +592,53 @@ WorkPaths PostgresJobStore::prepare_work(const JobRecord& job) {
   return {dir / "input" / job.content_file, dir / "input" / job.style_file, dir / "work"};
 }
 
-void PostgresJobStore::read_artifact(const std::string& id, const std::string& name, int64_t offset,
-                                     int64_t length,
-                                     const std::function<bool(const char*, size_t)>& sink) {
+void PostgresJobStore::publish_live_file(const std::string& id, const std::string& name) {
+  std::ifstream in(scratch_dir(id) / "work" / name, std::ios::binary);
+  if (!in) throw Error(ErrorCode::kInternal, "the job reported " + name + " but did not write it");
   pool_->with([&](pqxx::connection& c) {
-    pqxx::nontransaction q(c);
+    pqxx::work tx(c);
+    tx.exec_params("DELETE FROM job_files WHERE job_id = $1 AND kind = 'live' AND name = $2", id,
+                   name);
+    put_chunks(tx, id, "live", name, in);
+    tx.commit();
+  });
+}
+
+int64_t PostgresJobStore::read_file(const std::string& id, FileKind kind, const std::string& name,
+                                    int64_t offset, int64_t length,
+                                    const std::function<bool(const char*, size_t)>& sink) {
+  const std::string kind_name = kind == FileKind::kLive ? "live" : "output";
+  return pool_->with([&](pqxx::connection& c) {
+    // One snapshot, so a live picture replaced meanwhile is read whole, old or new.
+    pqxx::work tx(c);
+    const auto sizes = tx.exec_params(
+        "SELECT COALESCE(SUM(length(data)), -1) FROM job_files WHERE job_id = $1 AND kind = $2"
+        " AND name = $3",
+        id, kind_name, name);
+    const int64_t size = sizes[0][0].as<int64_t>();
+    if (size < 0) {
+      throw Error(ErrorCode::kNotFound, "job " + id + " has no file '" + name + "' any more");
+    }
     int64_t chunk = offset / kChunkBytes, at = offset % kChunkBytes;
-    bool first = true;
-    do {
+    length = std::min(length, size - offset);
+    while (length > 0) {
       // substring is 1-based; it reads only the slice of an uncompressed value.
       const int64_t want = std::min(length, kChunkBytes - at);
-      const auto r = q.exec_params(
-          "SELECT substring(data FROM $4 FOR $5) FROM job_files WHERE job_id = $1 AND"
-          " kind = 'output' AND name = $2 AND chunk = $3",
-          id, name, chunk, at + 1, want);
-      if (r.empty()) {
-        if (first) {
-          throw Error(ErrorCode::kNotFound,
-                      "job " + id + " has no artifact '" + name + "' any more");
-        }
-        return;
-      }
-      first = false;
+      const auto r = tx.exec_params(
+          "SELECT substring(data FROM $5 FOR $6) FROM job_files WHERE job_id = $1 AND"
+          " kind = $2 AND name = $3 AND chunk = $4",
+          id, kind_name, name, chunk, at + 1, want);
+      if (r.empty()) break;
       const pqxx::binarystring data(r[0][0]);
-      if (data.size() == 0) return;
-      if (!sink(reinterpret_cast<const char*>(data.data()), data.size())) return;
+      if (data.size() == 0 || !sink(reinterpret_cast<const char*>(data.data()), data.size())) {
+        break;
+      }
       length -= int64_t(data.size());
       ++chunk;
       at = 0;
-    } while (length > 0);
+    }
+    tx.commit();
+    return size;
   });
 }
 

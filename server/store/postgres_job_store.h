@@ -46,15 +46,17 @@ class PostgresJobStore final : public JobStore {
   bool renew(const std::string& id, const std::string& worker, int64_t lease_ms,
              bool* cancel_requested) override;
   std::vector<ReclaimedJob> reclaim(bool all, int max_attempts) override;
-  void set_progress(const std::string& id, const std::string& stage, double progress) override;
+  void set_progress(const std::string& id, const std::string& stage, double progress,
+                    const nlohmann::json& live) override;
   void release(const std::string& id, const std::string& worker) override;
   bool finish(const std::string& id, const std::string& worker, const Finish& finish) override;
   CancelOutcome cancel(const std::string& id) override;
   std::vector<std::string> expire(int64_t before_ms) override;
 
   WorkPaths prepare_work(const JobRecord& job) override;
-  void read_artifact(const std::string& id, const std::string& name, int64_t offset, int64_t length,
-                     const std::function<bool(const char*, size_t)>& sink) override;
+  void publish_live_file(const std::string& id, const std::string& name) override;
+  int64_t read_file(const std::string& id, FileKind kind, const std::string& name, int64_t offset,
+                    int64_t length, const std::function<bool(const char*, size_t)>& sink) override;
 
   int schema_version();
 

@@ -21,7 +21,7 @@ using Value = std::variant<std::nullptr_t, int64_t, double, std::string>;
 constexpr const char* kColumns =
     "seq, id, owner, idempotency_key, state, stage, params, content_file, style_file, attempts, "
     "error_code, error_message, stage_seconds, artifacts, created_ms, started_ms, finished_ms, "
-    "progress, version, cancel_requested, worker";
+    "progress, version, cancel_requested, worker, live";
 
 // The schema, one step per release that changed it; applied in order and recorded in
 // schema_migrations, so a database of any earlier release is upgraded when opened. A database
@@ -44,7 +44,8 @@ const char* const kMigrations[] = {
     "ALTER TABLE jobs ADD COLUMN version INTEGER NOT NULL DEFAULT 1;"
     "ALTER TABLE jobs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;"
     "ALTER TABLE jobs ADD COLUMN worker TEXT NOT NULL DEFAULT '';"
-    "ALTER TABLE jobs ADD COLUMN lease_until_ms INTEGER NOT NULL DEFAULT 0;",
+    "ALTER TABLE jobs ADD COLUMN lease_until_ms INTEGER NOT NULL DEFAULT 0;"
+    "ALTER TABLE jobs ADD COLUMN live TEXT NOT NULL DEFAULT 'null';",
 };
 
 // A prepared statement with positional binds; finalised on scope exit.
@@ -104,6 +105,7 @@ class Statement {
     r.version = integer(18);
     r.cancel_requested = integer(19) != 0;
     r.worker = text(20);
+    r.live = json::parse(text(21));
     return r;
   }
 
@@ -307,7 +309,8 @@ std::optional<JobRecord> SqliteJobStore::claim(const std::string& worker, int64_
     const int64_t now = unix_ms_now();
     run(db_,
         "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_ms = ?,"
-        " stage = '', progress = 0, cancel_requested = 0, worker = ?, lease_until_ms = ?,"
+        " stage = '', progress = 0, live = 'null', cancel_requested = 0, worker = ?,"
+        " lease_until_ms = ?,"
         " version = version + 1 WHERE id = ?",
         {now, worker, now + lease_ms, job->id});
     job = query_one(db_, "WHERE id = ?", {job->id});
@@ -347,8 +350,9 @@ std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
             {interrupted_message(job.attempts, max_attempts), unix_ms_now(), job.id});
       } else {
         run(db_,
-            "UPDATE jobs SET state = 'queued', stage = '', progress = 0, started_ms = 0,"
-            " worker = '', cancel_requested = 0, version = version + 1 WHERE id = ?",
+            "UPDATE jobs SET state = 'queued', stage = '', progress = 0, live = 'null',"
+            " started_ms = 0, worker = '', cancel_requested = 0, version = version + 1"
+            " WHERE id = ?",
             {job.id});
       }
       out.push_back({job.id, job.attempts, failed});
@@ -358,14 +362,14 @@ std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
   return out;
 }
 
-void SqliteJobStore::set_progress(const std::string& id, const std::string& stage,
-                                  double progress) {
+void SqliteJobStore::set_progress(const std::string& id, const std::string& stage, double progress,
+                                  const json& live) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     run(db_,
-        "UPDATE jobs SET stage = ?, progress = ?, version = version + 1"
+        "UPDATE jobs SET stage = ?, progress = ?, live = ?, version = version + 1"
         " WHERE id = ? AND state = 'running'",
-        {stage, progress, id});
+        {stage, progress, live.dump(), id});
   }
   changes_.bump();
 }
@@ -377,7 +381,7 @@ void SqliteJobStore::release(const std::string& id, const std::string& worker) {
     fs::remove_all(job_dir(id) / "work", ignored);
     run(db_,
         "UPDATE jobs SET state = 'queued', attempts = attempts - 1, stage = '', progress = 0,"
-        " started_ms = 0, worker = '', version = version + 1"
+        " live = 'null', started_ms = 0, worker = '', version = version + 1"
         " WHERE id = ? AND state = 'running' AND worker = ?",
         {id, worker});
   }
@@ -405,7 +409,8 @@ bool SqliteJobStore::finish(const std::string& id, const std::string& worker, co
     }
     run(db_,
         "UPDATE jobs SET state = ?, error_code = ?, error_message = ?, stage_seconds = ?,"
-        " artifacts = ?, finished_ms = ?, worker = '', progress = ?, version = version + 1"
+        " artifacts = ?, finished_ms = ?, worker = '', progress = ?, live = 'null',"
+        " version = version + 1"
         " WHERE id = ?",
         {state_name(f.state), text_or_null(f.error ? std::optional(f.error->code) : std::nullopt),
          text_or_null(f.error ? std::optional(f.error->message) : std::nullopt),
@@ -468,21 +473,36 @@ WorkPaths SqliteJobStore::prepare_work(const JobRecord& job) {
   return {dir / "input" / job.content_file, dir / "input" / job.style_file, dir / "work"};
 }
 
-void SqliteJobStore::read_artifact(const std::string& id, const std::string& name, int64_t offset,
-                                   int64_t length,
-                                   const std::function<bool(const char*, size_t)>& sink) {
-  // `name` comes from the job's artifact table, which was checked when the job finished.
-  std::ifstream in(job_dir(id) / "output" / name, std::ios::binary);
-  if (!in || !in.seekg(offset)) {
-    throw Error(ErrorCode::kNotFound, "job " + id + " has no artifact '" + name + "' any more");
+void SqliteJobStore::publish_live_file(const std::string&, const std::string&) {
+  // Nothing to do: the one process that runs jobs serves them, from the work dir.
+}
+
+int64_t SqliteJobStore::read_file(const std::string& id, FileKind kind, const std::string& name,
+                                  int64_t offset, int64_t length,
+                                  const std::function<bool(const char*, size_t)>& sink) {
+  // `name` is one of the job's table or of the pipeline's report, never the request's own.
+  fs::path path = job_dir(id) / "output" / name;
+  if (kind == FileKind::kLive) {
+    // A job that has just ended has moved its work dir to output/.
+    const fs::path work = job_dir(id) / "work" / name;
+    if (fs::exists(work)) path = work;
   }
-  std::string buffer(size_t(std::min<int64_t>(length, 1 << 16)), '\0');
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) {
+    throw Error(ErrorCode::kNotFound, "job " + id + " has no file '" + name + "' any more");
+  }
+  const int64_t size = int64_t(in.tellg());
+  if (!in.seekg(std::min(offset, size))) {
+    throw Error(ErrorCode::kNotFound, "job " + id + " has no file '" + name + "' any more");
+  }
+  std::string buffer(size_t(std::clamp<int64_t>(length, 0, 1 << 16)), '\0');
   while (length > 0 && in) {
     in.read(buffer.data(), std::streamsize(std::min<int64_t>(length, int64_t(buffer.size()))));
     const auto got = in.gcount();
-    if (got <= 0 || !sink(buffer.data(), size_t(got))) return;
+    if (got <= 0 || !sink(buffer.data(), size_t(got))) break;
     length -= got;
   }
+  return size;
 }
 
 }  // namespace p3d::server

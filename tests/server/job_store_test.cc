@@ -64,10 +64,11 @@ std::string random_bytes(size_t n, unsigned seed) {
 std::string read_all(JobStore& store, const std::string& id, const std::string& name,
                      int64_t offset, int64_t length) {
   std::string out;
-  store.read_artifact(id, name, offset, length, [&](const char* data, size_t size) {
-    out.append(data, size);
-    return true;
-  });
+  store.read_file(id, JobStore::FileKind::kArtifact, name, offset, length,
+                  [&](const char* data, size_t size) {
+                    out.append(data, size);
+                    return true;
+                  });
   return out;
 }
 
@@ -262,11 +263,12 @@ TEST_F(PostgresStoreTest, ChangesAndNewJobsReachEveryStore) {
   ASSERT_TRUE(a->claim("worker-a", 10000));
   const uint64_t before_progress = b->changes().wait(changes, milliseconds(3000));
   EXPECT_NE(before_progress, changes);
-  a->set_progress("job-feed", "texture", 0.5);
+  a->set_progress("job-feed", "texture", 0.5, nlohmann::json{{"step", 3}});
   EXPECT_NE(b->changes().wait(before_progress, milliseconds(3000)), before_progress);
   const JobRecord seen = *b->get("job-feed");
   EXPECT_EQ(seen.stage, "texture");
   EXPECT_DOUBLE_EQ(seen.progress, 0.5);
+  EXPECT_EQ(seen.live, nlohmann::json({{"step", 3}}));
   EXPECT_GT(seen.version, job.version);
   std::mutex mutex;
   std::vector<std::string> told;
