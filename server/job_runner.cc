@@ -89,7 +89,9 @@ void JobRunner::reclaim(bool at_start) {
   const char* what = at_start ? "interrupted job" : "job of a lost worker";
   for (const ReclaimedJob& job : store_.reclaim(at_start, options_.max_attempts)) {
     LogJobScope scope(job.id);
-    if (job.failed) {
+    if (job.canceled) {
+      spdlog::info("{} canceled, as requested", what);
+    } else if (job.failed) {
       spdlog::warn("{} failed: {}", what, interrupted_message(job.attempts, options_.max_attempts));
     } else {
       spdlog::warn("{} requeued after attempt {}", what, job.attempts);

@@ -70,7 +70,8 @@ enum class CancelOutcome { kNotFound, kCanceled, kCancelRequested, kDeleted };
 struct ReclaimedJob {
   std::string id;
   int attempts = 0;
-  bool failed = false;  // out of attempts: failed as "interrupted" instead of requeued
+  bool failed = false;    // out of attempts: failed as "interrupted" instead of requeued
+  bool canceled = false;  // its cancel had been requested: canceled instead of run again
 };
 
 // A counter that waiters block on until it moves: one for "something about a job changed",
@@ -121,7 +122,8 @@ class JobStore {
   virtual bool renew(const std::string& id, const std::string& worker, int64_t lease_ms,
                      bool* cancel_requested) = 0;
   // Running jobs whose lease lapsed (every running job when `all`: the embedded store's owner
-  // restarting) go back to the queue, or fail as "interrupted" after `max_attempts`.
+  // restarting) go back to the queue, or fail as "interrupted" after `max_attempts`; those
+  // whose cancel was requested end canceled, with their files.
   virtual std::vector<ReclaimedJob> reclaim(bool all, int max_attempts) = 0;
   // `live`: the pipeline's report as JSON, for clients (null = none).
   virtual void set_progress(const std::string& id, const std::string& stage, double progress,

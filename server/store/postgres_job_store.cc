@@ -422,13 +422,20 @@ std::vector<ReclaimedJob> PostgresJobStore::reclaim(bool all, int max_attempts) 
     pqxx::work tx(c);
     std::vector<ReclaimedJob> out;
     const auto lapsed = tx.exec_params(
-        "SELECT id, attempts FROM jobs WHERE state = 'running' AND ($1 OR lease_until <"
-        " clock_timestamp()) ORDER BY seq FOR UPDATE SKIP LOCKED",
+        "SELECT id, attempts, cancel_requested FROM jobs WHERE state = 'running' AND ($1 OR"
+        " lease_until < clock_timestamp()) ORDER BY seq FOR UPDATE SKIP LOCKED",
         all);
     for (const auto& row : lapsed) {
       ReclaimedJob job{row[0].as<std::string>(), row[1].as<int>(), false};
-      job.failed = job.attempts >= max_attempts;
-      if (job.failed) {
+      job.canceled = row[2].as<bool>();
+      job.failed = !job.canceled && job.attempts >= max_attempts;
+      if (job.canceled) {  // the client's DELETE was accepted: it must not run again
+        tx.exec_params("DELETE FROM job_files WHERE job_id = $1", job.id);
+        tx.exec_params(
+            "UPDATE jobs SET state = 'canceled', worker = '', progress = 0, finished_ms = $2,"
+            " version = version + 1 WHERE id = $1",
+            job.id, unix_ms_now());
+      } else if (job.failed) {
         tx.exec_params(
             "UPDATE jobs SET state = 'failed', error_code = 'interrupted', error_message = $2,"
             " worker = '', finished_ms = $3, version = version + 1 WHERE id = $1",

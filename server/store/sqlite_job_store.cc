@@ -342,8 +342,14 @@ std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
     for (const JobRecord& job : lapsed) {
       std::error_code ignored;
       fs::remove_all(job_dir(job.id) / "work", ignored);
-      const bool failed = job.attempts >= max_attempts;
-      if (failed) {
+      const bool failed = !job.cancel_requested && job.attempts >= max_attempts;
+      if (job.cancel_requested) {  // the client's DELETE was accepted: it must not run again
+        remove_job_files(job.id);
+        run(db_,
+            "UPDATE jobs SET state = 'canceled', worker = '', progress = 0, finished_ms = ?,"
+            " version = version + 1 WHERE id = ?",
+            {unix_ms_now(), job.id});
+      } else if (failed) {
         run(db_,
             "UPDATE jobs SET state = 'failed', error_code = 'interrupted', error_message = ?,"
             " worker = '', finished_ms = ?, version = version + 1 WHERE id = ?",
@@ -355,7 +361,7 @@ std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
             " WHERE id = ?",
             {job.id});
       }
-      out.push_back({job.id, job.attempts, failed});
+      out.push_back({job.id, job.attempts, failed, job.cancel_requested});
     }
   }
   if (!out.empty()) changes_.bump(), work_.bump();
