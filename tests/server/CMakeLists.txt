@@ -36,3 +36,10 @@ add_dependencies(p3d_server_e2e_test portrait3d)
 p3d_add_test(p3d_job_store_test POSTGRES
   SOURCES job_store_test.cc
   LIBS p3d_server p3d_core SQLite::SQLite3)
+
+# The distributed mode: API replicas and worker processes of the real `portrait3d` on one
+# PostgreSQL store (the ctest fixture), with kill -9, cancel and drain faults.
+p3d_add_test(p3d_cluster_test POSTGRES
+  SOURCES cluster_test.cc
+  LIBS p3d_core PkgConfig::HTTPLIB)
+add_dependencies(p3d_cluster_test portrait3d)

@@ -7,15 +7,11 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
-#include <unistd.h>
-
-#include <fcntl.h>
 
 #include <fstream>
-#include <regex>
-#include <sstream>
 
 #include "tests/server/server_support.h"
+#include "tests/server/service_process.h"
 #include "tests/support/run_process.h"
 
 namespace p3d::server {
@@ -23,59 +19,22 @@ namespace {
 
 using p3d::testing::body_of;
 using p3d::testing::job_form;
+using p3d::testing::json_log_lines;
+using p3d::testing::read_file;
+using p3d::testing::ServiceProcess;
 using p3d::testing::wait_finished;
 namespace fs = std::filesystem;
 
-const fs::path kExe = fs::path(P3D_BINARY_DIR) / "portrait3d";
 const fs::path kPhotos = fs::path(P3D_SOURCE_DIR) / ".deps/test-photos";
 
-struct ServeProcess {
-  pid_t pid = -1;
-  int port = 0;
-  std::string log;
-};
-
-std::string read_all(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// Starts `portrait3d serve --port 0` and reads the bound port from its JSON log.
-ServeProcess serve(const fs::path& data_dir, const fs::path& log_file) {
-  ServeProcess p;
-  const size_t earlier = fs::exists(log_file) ? fs::file_size(log_file) : 0;  // an earlier run's
-  p.pid = fork();
-  if (p.pid == 0) {
-    const int fd = open(log_file.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    dup2(fd, 1);
-    dup2(fd, 2);
-    execl(kExe.c_str(), kExe.c_str(), "--threads", "2", "serve", "--port", "0", "--data-dir",
-          data_dir.c_str(), "--workers", "1", static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  const std::regex listening(R"(listening on http://127\.0\.0\.1:([0-9]+))");
-  std::smatch m;
-  for (int i = 0; i < 1200 && p.port == 0; ++i) {  // model loading takes seconds
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    p.log = read_all(log_file).substr(earlier);
-    if (std::regex_search(p.log, m, listening)) p.port = std::stoi(m[1]);
-    if (waitpid(p.pid, nullptr, WNOHANG) == p.pid) break;
-  }
+// Starts `portrait3d serve --port 0` and waits until its JSON log names the bound port.
+std::unique_ptr<ServiceProcess> serve(const fs::path& data_dir, const fs::path& log_file) {
+  auto p = std::make_unique<ServiceProcess>(
+      std::vector<std::string>{"--threads", "2", "serve", "--port", "0", "--data-dir",
+                               data_dir.string(), "--workers", "1"},
+      log_file);
+  p->wait_listening();  // model loading takes seconds
   return p;
-}
-
-// Every line of the log is a JSON object; returns them.
-std::vector<nlohmann::json> json_lines(const std::string& log) {
-  std::vector<nlohmann::json> lines;
-  std::istringstream in(log);
-  std::string line;
-  while (std::getline(in, line)) {
-    lines.push_back(nlohmann::json::parse(line, nullptr, false));
-    EXPECT_TRUE(lines.back().is_object()) << line;
-  }
-  return lines;
 }
 
 uint32_t crc32(const std::string& bytes) {
@@ -107,22 +66,22 @@ std::string png_with_bad_icc_profile() {
 TEST(ServerEndToEndTest, LibraryStderrWarningsAreJsonLogLines) {
   testing::TempDir dir;
   const fs::path log = dir.path() / "serve.log";
-  ServeProcess server = serve(dir.path() / "data", log);
-  ASSERT_GT(server.port, 0) << server.log;
-  httplib::Client client("127.0.0.1", server.port);
+  const auto server = serve(dir.path() / "data", log);
+  ASSERT_GT(server->port(), 0) << server->log();
+  httplib::Client client("127.0.0.1", server->port());
   const std::string png = png_with_bad_icc_profile();
   auto res = client.Post("/v1/jobs", job_form(R"({"preset": "fast"})", png, png));
   ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 202) << res->body;  // decoded at submission, with libpng's warnings
   const auto job = wait_finished(client, body_of(res)["id"], 1500);
   EXPECT_EQ(job["state"], "failed") << job.dump();  // a gradient has no face
-  kill(server.pid, SIGTERM);
-  int status = 0;
-  waitpid(server.pid, &status, 0);
-  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+  server->signal(SIGTERM);
+  const auto status = server->wait_exit(std::chrono::seconds(60));
+  ASSERT_TRUE(status) << "still running after SIGTERM";
+  EXPECT_TRUE(WIFEXITED(*status) && WEXITSTATUS(*status) == 0) << *status;
 
   int warnings = 0;
-  for (const auto& line : json_lines(read_all(log))) {
+  for (const auto& line : json_log_lines(read_file(log))) {
     if (!line.is_object() || line.value("msg", "").find("iCCP") == std::string::npos) continue;
     ++warnings;
     EXPECT_EQ(line["level"], "warning") << line;
@@ -130,7 +89,7 @@ TEST(ServerEndToEndTest, LibraryStderrWarningsAreJsonLogLines) {
     EXPECT_EQ(line["stream"], "stderr") << line;
     EXPECT_EQ(line["msg"].get<std::string>().rfind("libpng warning: iCCP: ", 0), 0) << line;
   }
-  EXPECT_GE(warnings, 2) << read_all(log);  // content and style, at least
+  EXPECT_GE(warnings, 2) << read_file(log);  // content and style, at least
 }
 
 TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
@@ -141,16 +100,16 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
 
   testing::TempDir dir;
   const fs::path data = dir.path() / "data", log = dir.path() / "serve.log";
-  ServeProcess first = serve(data, log);
-  ASSERT_GT(first.port, 0) << first.log;
-  httplib::Client client("127.0.0.1", first.port);
+  auto first = serve(data, log);
+  ASSERT_GT(first->port(), 0) << first->log();
+  httplib::Client client("127.0.0.1", first->port());
   client.set_read_timeout(60);
   EXPECT_EQ(client.Get("/readyz")->status, 200);
 
   const std::string params =
       R"({"preset": "fast", "iterations": 8, "view_size": 96, "texture_size": 256, "seed": 1})";
-  auto res = client.Post("/v1/jobs", job_form(params, read_all(kPhotos / "grace_hopper.jpg"),
-                                              read_all(kPhotos / "astronaut.png")));
+  auto res = client.Post("/v1/jobs", job_form(params, read_file(kPhotos / "grace_hopper.jpg"),
+                                              read_file(kPhotos / "astronaut.png")));
   ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 202) << res->body;
   const std::string id = body_of(res)["id"];
@@ -180,12 +139,11 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
     return true;
   });
   ASSERT_TRUE(in_texture(last)) << stream;
-  kill(first.pid, SIGKILL);
-  waitpid(first.pid, nullptr, 0);
+  first->kill9();
 
-  ServeProcess second = serve(data, log);
-  ASSERT_GT(second.port, 0) << second.log;
-  httplib::Client again("127.0.0.1", second.port);
+  const auto second = serve(data, log);
+  ASSERT_GT(second->port(), 0) << second->log();
+  httplib::Client again("127.0.0.1", second->port());
   again.set_read_timeout(60);
   std::string events;
   auto followed =
@@ -196,10 +154,10 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   ASSERT_TRUE(followed) << httplib::to_string(followed.error()) << "\n" << events;
   EXPECT_NE(events.find("event: progress"), std::string::npos);
   const auto job = wait_finished(again, id, 3000);
-  ASSERT_EQ(job["state"], "succeeded") << job.dump() << "\n" << read_all(log);
+  ASSERT_EQ(job["state"], "succeeded") << job.dump() << "\n" << read_file(log);
   EXPECT_EQ(job["attempts"], 2);
-  EXPECT_NE(second.log.find("interrupted job requeued after attempt 1"), std::string::npos)
-      << second.log;
+  EXPECT_NE(second->log().find("interrupted job requeued after attempt 1"), std::string::npos)
+      << second->log();
   EXPECT_TRUE(job["stage_seconds"].contains("texture"));
 
   auto glb = again.Get(("/v1/jobs/" + id + "/artifacts/model.glb").c_str());
@@ -219,14 +177,14 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   // Every log line is a JSON object (libpng's own warnings about astronaut.png's ICC profile
   // too); the job's lines carry its id.
   int with_id = 0;
-  for (const auto& j : json_lines(read_all(log)))
+  for (const auto& j : json_log_lines(read_file(log)))
     with_id += j.is_object() && j.value("job_id", "") == id;
   EXPECT_GT(with_id, 3);
 
-  kill(second.pid, SIGTERM);
-  int status = 0;
-  waitpid(second.pid, &status, 0);
-  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+  second->signal(SIGTERM);
+  const auto status = second->wait_exit(std::chrono::seconds(60));
+  ASSERT_TRUE(status) << "still running after SIGTERM";
+  EXPECT_TRUE(WIFEXITED(*status) && WEXITSTATUS(*status) == 0) << *status;
 }
 
 }  // namespace
