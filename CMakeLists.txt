@@ -57,6 +57,7 @@ add_subdirectory(proto)
 add_subdirectory(pipeline)
 add_subdirectory(server)
 add_subdirectory(cli)
+add_subdirectory(web)
 
 if(P3D_BUILD_TESTS)
   enable_testing()

@@ -20,6 +20,7 @@
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
+#include "pipeline/result_views.h"
 #include "proto/error.h"
 
 namespace p3d::cli {
@@ -49,24 +50,6 @@ void write_png(const fs::path& path, const cv::Mat& image) {
   if (!cv::imwrite(path.string(), image)) {
     throw Error(ErrorCode::kInternal, "cannot write " + path.string());
   }
-}
-
-cv::Point pixel(const std::array<double, 2>& p) {
-  return {static_cast<int>(std::lround(p[0])), static_cast<int>(std::lround(p[1]))};
-}
-
-// Landmarks as dots; with `to`, a line from each point to its translated position.
-cv::Mat draw_landmarks(const cv::Mat& image, const Landmarks68& points, const Landmarks68* to) {
-  cv::Mat out = image.clone();
-  const int r =
-      std::max(1, static_cast<int>(std::lround(std::max(image.cols, image.rows) / 300.0)));
-  for (size_t i = 0; i < points.size(); ++i) {
-    cv::circle(out, pixel(points[i]), r, cv::Scalar(0, 220, 0), cv::FILLED, cv::LINE_AA);
-    if (!to) continue;
-    cv::line(out, pixel(points[i]), pixel((*to)[i]), cv::Scalar(0, 220, 255), 1, cv::LINE_AA);
-    cv::circle(out, pixel((*to)[i]), r, cv::Scalar(0, 0, 255), cv::FILLED, cv::LINE_AA);
-  }
-  return out;
 }
 
 // Front, left and right views of the deformed textured mesh, side by side.
@@ -148,9 +131,9 @@ int run_geometry_command(Args& args) {
   timed("texture_png", [&] { write_png(out_dir / "texture_content.png", result.texture); });
   timed("overlays", [&] {
     write_png(out_dir / "overlay_content.png",
-              draw_landmarks(content, result.content.landmarks, &result.translated));
+              pipeline::draw_landmarks(content, result.content.landmarks, &result.translated));
     write_png(out_dir / "overlay_style.png",
-              draw_landmarks(style, result.style.landmarks, nullptr));
+              pipeline::draw_landmarks(style, result.style.landmarks, nullptr));
     render::RenderOptions ro;
     ro.texture_width = ro.texture_height = result.texture.cols;
     const render::RenderBuffers deformed =

@@ -1,5 +1,6 @@
 #include "pipeline/artifact_writer.h"
 
+#include <algorithm>
 #include <fstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -20,7 +21,8 @@ void ArtifactWriter::bytes(const std::string& name, const std::string& data) {
     if (!out) throw Error(ErrorCode::kInternal, "cannot write " + temp.string());
   }
   fs::rename(temp, path);
-  written_.push_back(name);
+  // A picture a running job rewrites (preview.png) is one artifact.
+  if (std::find(written_.begin(), written_.end(), name) == written_.end()) written_.push_back(name);
 }
 
 void ArtifactWriter::png(const std::string& name, const cv::Mat& image) {

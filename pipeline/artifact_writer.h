@@ -16,12 +16,13 @@ class ArtifactWriter {
   explicit ArtifactWriter(std::filesystem::path dir) : dir_(std::move(dir)) {}
 
   // `name` is relative to the folder and may hold subfolders. Throw p3d::Error(kInternal)
-  // when the file cannot be written or the image not encoded.
+  // when the file cannot be written or the image not encoded. Writing a name again replaces the
+  // file (by rename, as always).
   void bytes(const std::string& name, const std::string& data);
   void png(const std::string& name, const cv::Mat& image);
   void json_file(const std::string& name, const nlohmann::json& value);
 
-  // The names written so far, in order.
+  // The names written so far, in the order of their first write.
   const std::vector<std::string>& written() const { return written_; }
 
  private:

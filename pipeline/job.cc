@@ -1,5 +1,6 @@
 #include "pipeline/job.h"
 
+#include <algorithm>
 #include <chrono>
 #include <memory>
 
@@ -27,6 +28,13 @@ using nlohmann::json;
 // Share of the job's progress bar each stage covers.
 constexpr double kGeometryEnd = 0.1;
 constexpr double kTextureEnd = 0.95;
+// Side of the pictures a client watches a job by: big enough for a page, small enough that
+// encoding one costs a few milliseconds.
+constexpr int kPictureSide = 384;
+
+int gcd(int a, int b) {
+  return b == 0 ? a : gcd(b, a % b);
+}
 
 void check_canceled(const std::atomic<bool>& cancel) {
   if (cancel.load()) throw Error(ErrorCode::kCanceled, "job canceled");
@@ -76,11 +84,26 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       texture::job_texture_options(params, extras.feature_net);
   tex_options.detail_levels = extras.detail_levels;
   tex_options.Check();
-  const auto report = [&](const std::string& stage, int step, int steps, double fraction) {
-    if (progress) progress({stage, step, steps, fraction});
-  };
   JobOutcome outcome;
   ArtifactWriter writer(input.output_dir);
+  JobProgress live;  // every report carries the pictures written so far
+  const auto report = [&](const std::string& stage, int step, int steps, double fraction) {
+    live.stage = stage;
+    live.step = step;
+    live.steps = steps;
+    live.fraction = fraction;
+    if (progress) progress(live);
+  };
+  // A picture for a client to watch the job by, announced with the next report. Drawing and
+  // writing them is timed as stage_seconds.pictures (README: under 3 % of a job).
+  double picture_seconds = 0;
+  const auto show = [&](const std::string& name, const cv::Mat& image) {
+    writer.png(name, image);
+    if (std::find(live.pictures.begin(), live.pictures.end(), name) == live.pictures.end()) {
+      live.pictures.push_back(name);
+    }
+    ++live.pictures_written;
+  };
 
   // Geometry: landmarks, translation, deformation, canonical texture.
   auto start = std::chrono::steady_clock::now();
@@ -102,6 +125,12 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                       {"landmarks", geo.translated},
                       {"method", geo.translation},
                       {"scale", params.geometry_scale}}}});
+  start = std::chrono::steady_clock::now();
+  show("landmarks_content.png",
+       draw_landmarks(content, geo.content.landmarks, &geo.translated, kPictureSide));
+  show("landmarks_style.png", draw_landmarks(style, geo.style.landmarks, nullptr, kPictureSide));
+  picture_seconds += seconds_since(start);
+  report(live.stage, live.step, live.steps, kGeometryEnd);
   check_canceled(cancel);
 
   // Scoring never fails a finished job: an error is recorded instead.
@@ -115,24 +144,37 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   }
   double scoring_seconds = seconds_since(start);
 
-  // Texture: multi-view STROTSS optimisation of the canonical texture, scored as it goes.
+  // Texture: multi-view STROTSS optimisation of the canonical texture, scored and previewed as
+  // it goes, both from the same snapshots.
+  const int score_every = scorer ? extras.score_every : 0;
+  if (score_every > 0) scores["curve"] = json::array();
+  const auto due = [&](int every, int iteration) {
+    return every > 0 && (iteration % every == 0 || iteration == tex_options.iterations);
+  };
   texture::TextureSnapshotFn snapshot;
-  if (scorer && extras.score_every > 0) {
-    tex_options.snapshot_every = extras.score_every;
-    scores["curve"] = json::array();
+  if (score_every > 0 || extras.preview_every > 0) {
+    tex_options.snapshot_every = gcd(score_every, extras.preview_every);
     snapshot = [&](int iteration, const cv::Mat& texture) {
-      const auto t0 = std::chrono::steady_clock::now();
-      try {
-        json point = scorer->score(texture);
-        point["iteration"] = iteration;
-        scores["curve"].push_back(point);
-      } catch (const Error& e) {
-        scores["error"] = scoring_error(e);
+      if (due(score_every, iteration)) {
+        const auto t0 = std::chrono::steady_clock::now();
+        try {
+          json point = scorer->score(texture);
+          point["iteration"] = iteration;
+          scores["curve"].push_back(point);
+        } catch (const Error& e) {
+          scores["error"] = scoring_error(e);
+        }
+        scoring_seconds += seconds_since(t0);
       }
-      scoring_seconds += seconds_since(t0);
+      if (due(extras.preview_every, iteration)) {
+        const auto t0 = std::chrono::steady_clock::now();
+        show("preview.png",
+             render_result_view(geo.mesh, texture, "frontal", 0, 0, kPictureSide).image);
+        picture_seconds += seconds_since(t0);
+      }
     };
   }
-  const double scoring_before = scoring_seconds;
+  const double scoring_before = scoring_seconds, pictures_before = picture_seconds;
   start = std::chrono::steady_clock::now();
   const texture::TextureStageResult tex = texture::run_texture_stage(
       geo.mesh, geo.texture, style, geo.style.landmarks, tex_options,
@@ -141,8 +183,9 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                kGeometryEnd + (kTextureEnd - kGeometryEnd) * iteration / std::max(1, total));
       },
       &cancel, snapshot);
-  // The curve's scoring ran inside the texture stage; it is counted as scoring.
-  outcome.stage_seconds["texture"] = seconds_since(start) - (scoring_seconds - scoring_before);
+  // The curve's scoring and the previews ran inside the texture stage; they are counted apart.
+  outcome.stage_seconds["texture"] = seconds_since(start) - (scoring_seconds - scoring_before) -
+                                     (picture_seconds - pictures_before);
   check_canceled(cancel);
 
   // Export: the model, its texture, rendered views and the records.
@@ -175,6 +218,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
     }
   }
   outcome.stage_seconds["scoring"] = scoring_seconds + seconds_since(start);
+  outcome.stage_seconds["pictures"] = picture_seconds;
 
   json result = {
       {"params", job_params_to_json(params)},
@@ -184,6 +228,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       {"views", views},
       {"stage_seconds", outcome.stage_seconds},
       {"scores", scores},
+      {"pictures", {{"written", live.pictures_written}, {"preview_every", extras.preview_every}}},
   };
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;

@@ -17,11 +17,16 @@ struct StylizeExtras {
   // Iterations between scores of the texture as it is optimised (result.json scores.curve,
   // also at iteration 0 and after the last); 0 = none.
   int score_every = 10;
+  // Iterations between frontal previews of the texture (preview.png, also at iteration 0 and
+  // after the last) for a client to watch; 0 = none.
+  int preview_every = 10;
   int detail_levels = -1;  // TextureStageOptions::detail_levels (-1 = auto)
 };
 
 // Runs every stage and writes into input.output_dir: model.glb, texture.png,
-// texture_content.png, views/N.png, views.png, landmarks.json, result.json. Each file is
+// texture_content.png, views/N.png, views.png, landmarks.json, result.json, and while it runs
+// the pictures of JobProgress::pictures (landmarks_content.png, landmarks_style.png once the
+// geometry is done, then preview.png every extras.preview_every texture iterations). Each file is
 // written under a temporary name and renamed, so no reader sees half a file.
 // Throws p3d::Error: kInvalidImage / kNoFace / ... for bad input, kCanceled once `cancel` is set.
 JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,

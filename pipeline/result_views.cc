@@ -1,5 +1,7 @@
 #include "pipeline/result_views.h"
 
+#include <cmath>
+
 #include <opencv2/imgproc.hpp>
 
 #include "pipeline/render/camera.h"
@@ -32,7 +34,32 @@ cv::Mat labelled_tile(const cv::Mat& image, int tile, const std::string& label) 
   return scaled;
 }
 
+cv::Point pixel(const std::array<double, 2>& p) {
+  return {static_cast<int>(std::lround(p[0])), static_cast<int>(std::lround(p[1]))};
+}
+
 }  // namespace
+
+cv::Mat draw_landmarks(const cv::Mat& image, const Landmarks68& points, const Landmarks68* to,
+                       int max_side) {
+  cv::Mat out = image.clone();
+  const int r =
+      std::max(1, static_cast<int>(std::lround(std::max(image.cols, image.rows) / 300.0)));
+  for (size_t i = 0; i < points.size(); ++i) {
+    cv::circle(out, pixel(points[i]), r, cv::Scalar(0, 220, 0), cv::FILLED, cv::LINE_AA);
+    if (!to) continue;
+    cv::line(out, pixel(points[i]), pixel((*to)[i]), cv::Scalar(0, 220, 255), 1, cv::LINE_AA);
+    cv::circle(out, pixel((*to)[i]), r, cv::Scalar(0, 0, 255), cv::FILLED, cv::LINE_AA);
+  }
+  const int side = std::max(out.cols, out.rows);
+  if (max_side > 0 && side > max_side) {
+    const double s = double(max_side) / side;
+    cv::resize(out, out,
+               cv::Size(std::max(1, int(out.cols * s + 0.5)), std::max(1, int(out.rows * s + 0.5))),
+               0, 0, cv::INTER_AREA);
+  }
+  return out;
+}
 
 ResultView render_result_view(const render::Mesh& mesh, const cv::Mat& texture,
                               const std::string& name, double yaw_deg, double pitch_deg, int size) {

@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 
 #include "pipeline/render/mesh.h"
+#include "proto/job.h"
 
 namespace p3d::pipeline {
 
@@ -27,6 +28,11 @@ ResultView render_result_view(const render::Mesh& mesh, const cv::Mat& texture,
 // Frontal, yaw -30/-15/+15/+30 and pitch -20/+20: render_result_view of each.
 std::vector<ResultView> render_result_views(const render::Mesh& mesh, const cv::Mat& texture,
                                             int size);
+
+// The image with its 68 landmarks as dots; with `to`, a line from each point to its translated
+// position and a dot there. Scaled down to at most `max_side` pixels (0 = full size).
+cv::Mat draw_landmarks(const cv::Mat& image, const Landmarks68& points,
+                       const Landmarks68* to = nullptr, int max_side = 0);
 
 // One picture: content, style, then every view, each scaled to `tile` pixels high, labelled.
 cv::Mat contact_sheet(const cv::Mat& content, const cv::Mat& style,

@@ -25,6 +25,10 @@ double number_in(const json& j, const std::string& field, double min, double max
   return v;
 }
 
+double number_in(const json& j, const std::string& field, ParamRange range) {
+  return number_in(j, field, range.min, range.max);
+}
+
 int int_in(const json& j, const std::string& field, int min, int max) {
   if (!j.is_number_integer()) bad(field, "must be an integer");
   const int64_t v = j.get<int64_t>();
@@ -65,7 +69,22 @@ const std::set<std::string> kKnownParams = {
     "iterations",  "view_size", "texture_size", "content_landmarks", "style_landmarks",
     "content_box", "style_box"};
 
+const char* const kPresets[] = {"fast", "default", "high"};
+
+json range_control(double value, ParamRange range) {
+  return {{"default", value}, {"minimum", range.min}, {"maximum", range.max}};
+}
+
 }  // namespace
+
+json job_params_form() {
+  const JobParams defaults;
+  return {{"preset", {{"default", defaults.preset}, {"choices", kPresets}}},
+          {"seed", {{"default", defaults.seed}, {"minimum", 0}}},
+          {"style_weight", range_control(defaults.style_weight, kWeightRange)},
+          {"content_weight", range_control(defaults.content_weight, kWeightRange)},
+          {"geometry_scale", range_control(defaults.geometry_scale, kGeometryScaleRange)}};
+}
 
 JobParams parse_job_params(const json& j) {
   JobParams p;
@@ -85,7 +104,8 @@ JobParams parse_job_params(const json& j) {
   }
   if (j.contains("preset")) {
     const json& v = j["preset"];
-    if (!v.is_string() || (v != "fast" && v != "default" && v != "high")) {
+    if (!v.is_string() ||
+        std::find(std::begin(kPresets), std::end(kPresets), v) == std::end(kPresets)) {
       bad("preset", "must be one of fast, default, high");
     }
     p.preset = v.get<std::string>();
@@ -97,12 +117,12 @@ JobParams parse_job_params(const json& j) {
     p.seed = j["seed"].get<uint64_t>();
   }
   if (j.contains("style_weight"))
-    p.style_weight = number_in(j["style_weight"], "style_weight", 0, 10);
+    p.style_weight = number_in(j["style_weight"], "style_weight", kWeightRange);
   if (j.contains("content_weight")) {
-    p.content_weight = number_in(j["content_weight"], "content_weight", 0, 10);
+    p.content_weight = number_in(j["content_weight"], "content_weight", kWeightRange);
   }
   if (j.contains("geometry_scale")) {
-    p.geometry_scale = number_in(j["geometry_scale"], "geometry_scale", 0, 2);
+    p.geometry_scale = number_in(j["geometry_scale"], "geometry_scale", kGeometryScaleRange);
   }
   if (j.contains("iterations")) p.iterations = int_in(j["iterations"], "iterations", 1, 5000);
   if (j.contains("view_size")) p.view_size = int_in(j["view_size"], "view_size", 64, 1024);

@@ -25,9 +25,9 @@ struct FaceBox {
 struct JobParams {
   std::string preset = "default";  // "fast", "default", "high"
   uint64_t seed = 0;
-  double style_weight = 1.0;    // [0, 10]
-  double content_weight = 1.0;  // [0, 10]
-  double geometry_scale = 1.0;  // k in l_z = l_x + k (translated - l_x), [0, 2]
+  double style_weight = 1.0;    // kWeightRange
+  double content_weight = 1.0;  // kWeightRange
+  double geometry_scale = 1.0;  // k in l_z = l_x + k (translated - l_x), kGeometryScaleRange
   int iterations = 0;           // 0 = the preset's; else [1, 5000]
   int view_size = 0;            // 0 = the preset's; else [64, 1024]
   int texture_size = 0;         // 0 = the preset's; else [128, 4096], a power of two
@@ -36,6 +36,16 @@ struct JobParams {
   std::optional<FaceBox> content_box;
   std::optional<FaceBox> style_box;
 };
+
+struct ParamRange {
+  double min, max;
+};
+constexpr ParamRange kWeightRange{0, 10};
+constexpr ParamRange kGeometryScaleRange{0, 2};
+
+// The user-facing controls as a client builds a form from them: each with its default and its
+// range or choices (GET /v1/limits).
+nlohmann::json job_params_form();
 
 // Parses and range-checks the JSON "params" of a job. Unknown fields are rejected. Throws
 // p3d::Error(kInvalidArgument) whose message starts with the offending field's name.
@@ -48,6 +58,12 @@ struct JobProgress {
   int step = 0;           // iteration within the stage
   int steps = 0;          // total iterations of the stage (0 = unknown)
   double fraction = 0.0;  // whole job, 0..1
+  // Pictures written so far into the job's output folder for a client to watch the job by
+  // (is_live_picture_name in job_resource.h): the landmark overlays once geometry is done, then
+  // preview.png, replaced by rename every few texture iterations. `pictures_written` counts
+  // every write, so a client knows when a picture it has is stale.
+  std::vector<std::string> pictures;
+  int pictures_written = 0;
 };
 using ProgressFn = std::function<void(const JobProgress&)>;
 

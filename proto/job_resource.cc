@@ -45,10 +45,14 @@ namespace {
 const std::regex kViewName(R"(views/(0|[1-9][0-9]{0,2})\.png)");
 }  // namespace
 
+bool is_live_picture_name(const std::string& name) {
+  return name == "preview.png" || name == "landmarks_content.png" || name == "landmarks_style.png";
+}
+
 bool is_artifact_name(const std::string& name) {
   return name == "model.glb" || name == "texture.png" || name == "texture_content.png" ||
          name == "views.png" || name == "result.json" || name == "landmarks.json" ||
-         std::regex_match(name, kViewName);
+         is_live_picture_name(name) || std::regex_match(name, kViewName);
 }
 
 std::string artifact_media_type(const std::string& name) {
@@ -106,6 +110,21 @@ json job_to_json(const JobView& job) {
                          {"etag", artifact_etag(a)}});
   }
   j["artifacts"] = artifacts;
+  j["live"] = nullptr;
+  if (job.live) {
+    // The query string only changes the URL when the picture changes, so a browser's cache
+    // never shows an old version under a new count.
+    json pictures = json::array();
+    for (const std::string& name : job.live->pictures) {
+      pictures.push_back({{"name", name},
+                          {"href", self + "/artifacts/" + name +
+                                       "?v=" + std::to_string(job.live->pictures_written)}});
+    }
+    j["live"] = {{"step", job.live->step},
+                 {"steps", job.live->steps},
+                 {"pictures_written", job.live->pictures_written},
+                 {"pictures", pictures}};
+  }
   return j;
 }
 

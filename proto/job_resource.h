@@ -9,6 +9,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "proto/job.h"
+
 namespace p3d {
 
 enum class JobState { kQueued, kRunning, kSucceeded, kFailed, kCanceled };
@@ -32,6 +34,9 @@ struct ArtifactInfo {
 // The artifact names a job may publish: a fixed table plus views/{n}.png. Anything else a job
 // writes is never served, so a request path is never joined into a file path unchecked.
 bool is_artifact_name(const std::string& name);
+// The pictures a running job may show before it ends (JobProgress::pictures): the landmark
+// overlays of both images and the frontal preview of the texture. They are artifacts too.
+bool is_live_picture_name(const std::string& name);
 std::string artifact_media_type(const std::string& name);
 std::string artifact_etag(const ArtifactInfo& artifact);  // quoted strong ETag
 
@@ -48,6 +53,8 @@ struct JobView {
   nlohmann::json stage_seconds = nlohmann::json::object();
   std::optional<JobFailure> error;
   std::vector<ArtifactInfo> artifacts;
+  // While running: the pipeline's latest report (iteration within the stage, pictures so far).
+  std::optional<JobProgress> live;
 };
 
 std::string job_path(const std::string& id);  // "/v1/jobs/{id}"

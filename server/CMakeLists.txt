@@ -9,6 +9,7 @@ add_library(p3d_server
   metrics.cc
   problem.cc
   server.cc
+  web_app.cc
 )
 target_include_directories(p3d_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_server

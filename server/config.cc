@@ -203,6 +203,12 @@ const std::vector<Setting>& server_settings() {
        "browser origins allowed to call the API (* = any)",
        [](C& c, S v) { c.cors_origins = split_list(v); },
        [](const C& c) { return join(c.cors_origins); }},
+      {"web-dir", "PORTRAIT3D_WEB_DIR", "DIR",
+       "the web app served at / (default: web/ beside the executable)",
+       [](C& c, S v) { c.web_dir = v; },
+       [](const C& c) {
+         return c.web_dir.empty() ? std::string("(installed)") : c.web_dir.string();
+       }},
   };
   return settings;
 }

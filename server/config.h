@@ -33,6 +33,7 @@ struct ServerConfig {
   double request_timeout_s = 30;          // socket read/write timeout of one request
   std::vector<std::string> api_keys;      // empty = no authentication
   std::vector<std::string> cors_origins;  // "*" allows any origin
+  std::filesystem::path web_dir;          // the web app's files; "" = the installed web/
 
   // Resolves the 0 defaults for a machine with `cores` cores.
   void size_for_machine(int cores);

@@ -7,12 +7,14 @@
 #include <regex>
 #include <sstream>
 
+#include "pipeline/core/assets.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/sha256.h"
 #include "proto/error.h"
 #include "proto/job.h"
 #include "server/json_log.h"
 #include "server/problem.h"
+#include "server/web_app.h"
 
 namespace p3d::server {
 namespace {
@@ -27,8 +29,10 @@ constexpr const char* kJson = "application/json";
 
 thread_local Clock::time_point request_started;
 
-bool is_health_route(const std::string& path) {
-  return path == "/healthz" || path == "/readyz";
+// Routes that need no API key: health checks, the web app's files (a browser sends no key
+// when it loads a page) and the limits a page needs to know before it has a key.
+bool is_public_route(const std::string& path) {
+  return path == "/healthz" || path == "/readyz" || path == "/v1/limits" || is_web_path(path);
 }
 
 std::string bearer_token(const Request& req) {
@@ -218,8 +222,33 @@ void delete_job(ApiContext& ctx, const Request& req, Response& res) {
   }
 }
 
+// A picture of a job that is still running (JobProgress::pictures). It changes as the job
+// goes, so its ETag is of the bytes read and a cache must revalidate it.
+bool send_live_picture(ApiContext& ctx, const Request& req, Response& res) {
+  const std::string id = req.matches[1], name = req.matches[2];
+  const auto path = ctx.runner.live_picture(id, owner_of(ctx, req), name);
+  if (!path) return false;
+  std::string bytes;
+  try {
+    bytes = core::read_file_bytes(*path, name);
+  } catch (const Error&) {  // the job ended since the lookup; the picture is an artifact now
+    return false;
+  }
+  const std::string etag = "\"" + core::sha256_hex(bytes).substr(0, 32) + "\"";
+  res.set_header("ETag", etag);
+  res.set_header("Cache-Control", "private, no-cache");
+  if (etag_matches(req.get_header_value("If-None-Match"), etag)) {
+    res.status = 304;
+    return true;
+  }
+  res.status = req.ranges.empty() ? 200 : 206;
+  res.set_content(std::move(bytes), artifact_media_type(name));
+  return true;
+}
+
 void get_artifact(ApiContext& ctx, const Request& req, Response& res) {
   const std::string id = req.matches[1], name = req.matches[2];
+  if (is_live_picture_name(name) && send_live_picture(ctx, req, res)) return;
   const auto found = ctx.runner.artifact(id, owner_of(ctx, req), name);
   if (!found) {
     throw Error(ErrorCode::kNotFound, "job " + id + " has no artifact '" + name +
@@ -242,7 +271,23 @@ void get_artifact(ApiContext& ctx, const Request& req, Response& res) {
   res.set_content(std::move(bytes), artifact_media_type(name));
 }
 
-// Server-Sent Events: the job resource on every change of state, stage or progress.
+// An event's id: what the stream compares to decide that the job changed. A client that
+// reconnects with it as Last-Event-ID gets no event until the job changes again.
+std::string event_id(const JobView& job) {
+  std::ostringstream id;
+  id << job_state_name(job.state) << '.' << (job.stage.empty() ? "none" : job.stage) << '.'
+     << int(job.progress * 1000) << '.' << (job.live ? job.live->pictures_written : 0);
+  return id.str();
+}
+
+// A Last-Event-ID this server could have sent (event_id), or "".
+std::string last_event_id(const Request& req) {
+  static const std::regex kEventId(R"([a-z]+\.[a-z]+\.[0-9]{1,4}\.[0-9]{1,6})");
+  const std::string id = req.get_header_value("Last-Event-ID");
+  return std::regex_match(id, kEventId) ? id : "";
+}
+
+// Server-Sent Events: the job resource on every change of state, stage, progress or pictures.
 void job_events(ApiContext& ctx, const Request& req, Response& res) {
   const std::string id = req.matches[1];
   const auto owner = owner_of(ctx, req);
@@ -258,6 +303,8 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
     Clock::time_point last_write;
   };
   auto stream = std::make_shared<Stream>();
+  stream->last_key = last_event_id(req);
+  stream->last_state = stream->last_key.substr(0, stream->last_key.find('.'));
   res.set_header("Cache-Control", "no-cache");
   res.set_chunked_content_provider(
       "text/event-stream",
@@ -273,14 +320,13 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
           sink.done();
           return true;
         }
-        std::ostringstream key;
-        key << job_state_name(job->state) << '|' << job->stage << '|' << int(job->progress * 1000);
+        const std::string key = event_id(*job);
         std::string chunk;
-        if (key.str() != stream->last_key) {
+        if (key != stream->last_key) {
           const bool state_changed = stream->last_state != job_state_name(job->state);
-          chunk = std::string("event: ") + (state_changed ? "state" : "progress") +
+          chunk = std::string("event: ") + (state_changed ? "state" : "progress") + "\nid: " + key +
                   "\ndata: " + job_to_json(*job).dump() + "\n\n";
-          stream->last_key = key.str();
+          stream->last_key = key;
           stream->last_state = job_state_name(job->state);
         } else if (Clock::now() - stream->last_write >= std::chrono::seconds(2)) {
           // Keeps proxies from closing an idle stream, and a write is how a client that has
@@ -295,6 +341,43 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
         return true;
       },
       [&ctx](bool) { ctx.event_streams.fetch_sub(1); });
+}
+
+// What a client needs to build a submission form: whether a key is needed, the upload limits
+// every image is checked against, and each parameter's default and range.
+void get_limits(ApiContext& ctx, Response& res) {
+  send_json(res, 200,
+            {{"api_key_required", !ctx.config.api_keys.empty()},
+             {"upload",
+              {{"max_bytes", ctx.config.max_upload_bytes},
+               {"max_pixels", ctx.config.max_pixels},
+               {"min_side", ctx.config.min_image_side},
+               {"media_types", {"image/jpeg", "image/png", "image/webp"}}}},
+             {"params", job_params_form()}});
+}
+
+// A file of the web app, or the problem an unknown route gets.
+void get_web_file(const WebApp& app, const Request& req, Response& res) {
+  const WebFile* file = app.find(req.path);
+  if (!file) {
+    throw Error(ErrorCode::kNotFound,
+                app.empty() && req.path == "/"
+                    ? "the web app is not installed (the build puts it in web/ beside the "
+                      "executable; --web-dir names another folder)"
+                    : "no route " + req.method + " " + req.path);
+  }
+  res.set_header("ETag", file->etag);
+  res.set_header("Cache-Control", file->cache_control);
+  res.set_header("Content-Security-Policy", kWebContentSecurityPolicy);
+  res.set_header("X-Content-Type-Options", "nosniff");
+  res.set_header("Referrer-Policy", "no-referrer");
+  if (etag_matches(req.get_header_value("If-None-Match"), file->etag)) {
+    res.status = 304;
+    return;
+  }
+  const_cast<Request&>(req).ranges.clear();  // the app's files are always sent whole
+  res.status = 200;
+  res.set_content(file->body, file->media_type);
 }
 
 void readyz(ApiContext& ctx, Response& res) {
@@ -335,7 +418,7 @@ httplib::Server::HandlerResponse before_routing(ApiContext& ctx, const Request& 
     res.status = 204;
     return httplib::Server::HandlerResponse::Handled;
   }
-  if (!ctx.config.api_keys.empty() && !is_health_route(req.path)) {
+  if (!ctx.config.api_keys.empty() && !is_public_route(req.path)) {
     const std::string token = bearer_token(req);
     bool known = false;
     for (const std::string& key : ctx.config.api_keys) known |= same_key(token, key);
@@ -425,6 +508,17 @@ void register_routes(httplib::Server& http, ApiContext& ctx) {
   });
   http.Get("/readyz", [&ctx](const Request&, Response& res) { readyz(ctx, res); });
   http.Get("/metrics", [&ctx](const Request&, Response& res) { metrics(ctx, res); });
+  http.Get("/v1/limits", [&ctx](const Request&, Response& res) { get_limits(ctx, res); });
+  // Last, so every API route above wins; everything else is a file of the app or a 404.
+  auto web = std::make_shared<const WebApp>(ctx.config.web_dir.empty()
+                                                ? core::install_dir("PORTRAIT3D_WEB_DIR", "web")
+                                                : ctx.config.web_dir);
+  http.Get("/.*", [web](const Request& req, Response& res) {
+    if (!is_web_path(req.path)) {
+      throw Error(ErrorCode::kNotFound, "no route " + req.method + " " + req.path);
+    }
+    get_web_file(*web, req, res);
+  });
   http.set_pre_routing_handler(
       [&ctx](const Request& req, Response& res) { return before_routing(ctx, req, res); });
   http.set_exception_handler([&ctx](const Request& req, Response& res, std::exception_ptr ep) {

@@ -188,6 +188,7 @@ JobView JobRunner::to_view(const JobRecord& r) {
     if (!running->second->stage.empty()) v.stage = running->second->stage;
     v.progress = running->second->progress;
     v.cancel_requested = running->second->cancel && !running->second->requeue;
+    v.live = running->second->latest;
   }
   return v;
 }
@@ -256,6 +257,22 @@ std::optional<std::pair<ArtifactInfo, fs::path>> JobRunner::artifact(
     if (a.name == name) return std::make_pair(a, job_dir(id) / "output" / a.name);
   }
   return std::nullopt;
+}
+
+std::optional<fs::path> JobRunner::live_picture(const std::string& id,
+                                                const std::optional<std::string>& owner,
+                                                const std::string& name) {
+  const std::optional<JobRecord> record = store_.get(id);
+  if (!record || (owner && record->owner != *owner)) return std::nullopt;
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto running = running_.find(id);
+  if (running == running_.end()) return std::nullopt;
+  const std::vector<std::string>& pictures = running->second->latest.pictures;
+  // Only names the pipeline reported, so the request's name is never joined unchecked.
+  if (std::find(pictures.begin(), pictures.end(), name) == pictures.end()) return std::nullopt;
+  // A job that has just finished is still in running_ after its work folder became output/.
+  const fs::path work = job_dir(id) / "work" / name;
+  return fs::exists(work) ? work : job_dir(id) / "output" / name;
 }
 
 uint64_t JobRunner::wait_for_change(uint64_t seen, std::chrono::milliseconds timeout) {
@@ -340,6 +357,7 @@ void JobRunner::run_job(const std::string& id, const std::shared_ptr<Running>& r
         new_stage = p.stage != running->stage;
         running->stage = p.stage;
         running->progress = std::clamp(p.fraction, 0.0, 1.0);
+        running->latest = p;
         notify_locked();
       }
       if (new_stage) {

@@ -71,6 +71,12 @@ class JobRunner {
   // The file of a succeeded job's artifact; nullopt unless `name` is in the job's table.
   std::optional<std::pair<ArtifactInfo, std::filesystem::path>> artifact(
       const std::string& id, const std::optional<std::string>& owner, const std::string& name);
+  // The file of a picture a running job has written so far (JobProgress::pictures); nullopt
+  // when the job is not running or has not written it. It is replaced by rename, so a reader
+  // gets one whole version; it can vanish when the job ends (then it is an artifact).
+  std::optional<std::filesystem::path> live_picture(const std::string& id,
+                                                    const std::optional<std::string>& owner,
+                                                    const std::string& name);
 
   // Blocks until anything about any job changes or `timeout` passes; returns the change count.
   uint64_t wait_for_change(uint64_t seen, std::chrono::milliseconds timeout);
@@ -92,6 +98,7 @@ class JobRunner {
     bool requeue = false;  // canceled by shutdown: run again at the next start
     std::string stage;
     double progress = 0;
+    JobProgress latest;  // the pipeline's last report, for JobView::live
   };
 
   void worker_loop(int index);

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "proto/job_resource.h"
+#include "server/web_app.h"
 
 namespace p3d::server {
 namespace {
@@ -17,12 +18,14 @@ std::string route_of(const std::string& path) {
   static const std::regex job(R"(/v1/jobs/[^/]+)");
   static const std::regex events(R"(/v1/jobs/[^/]+/events)");
   static const std::regex artifact(R"(/v1/jobs/[^/]+/artifacts/.+)");
-  if (path == "/v1/jobs" || path == "/healthz" || path == "/readyz" || path == "/metrics") {
+  if (path == "/v1/jobs" || path == "/v1/limits" || path == "/healthz" || path == "/readyz" ||
+      path == "/metrics") {
     return path;
   }
   if (std::regex_match(path, job)) return "/v1/jobs/{id}";
   if (std::regex_match(path, events)) return "/v1/jobs/{id}/events";
   if (std::regex_match(path, artifact)) return "/v1/jobs/{id}/artifacts/{name}";
+  if (is_web_path(path)) return "web";
   return "other";
 }
 

@@ -31,3 +31,8 @@ p3d_add_test(p3d_server_e2e_test
   SOURCES server_e2e_test.cc
   LIBS p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_e2e_test portrait3d)
+
+# The web app's files and the API the page relies on (limits, live pictures, event ids).
+p3d_add_test(p3d_web_app_test SANITIZE
+  SOURCES web_app_test.cc
+  LIBS p3d_server p3d_core PkgConfig::HTTPLIB)

@@ -24,7 +24,12 @@ inline JobOutcome fake_job(const JobInput& input, const ProgressFn& progress,
   const int steps = input.params.iterations > 0 ? input.params.iterations : 3;
   for (int i = 0; i < steps; ++i) {
     if (cancel) throw Error(ErrorCode::kCanceled, "canceled");
-    progress({i < steps / 2 ? "geometry" : "texture", i, steps, double(i) / steps});
+    JobProgress p;
+    p.stage = i < steps / 2 ? "geometry" : "texture";
+    p.step = i;
+    p.steps = steps;
+    p.fraction = double(i) / steps;
+    progress(p);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   write_text(input.output_dir / "model.glb",
