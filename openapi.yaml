@@ -10,14 +10,50 @@ info:
     started `--max-attempts` times (default 2), then it fails with code `interrupted`.
 
     Every error is `application/problem+json` with a stable `code`. When API keys are
-    configured, every route but `/healthz` and `/readyz` needs `Authorization: Bearer KEY`,
-    and a job is visible only to the key that created it (others get 404).
+    configured, every route but `/healthz`, `/readyz`, `/v1/limits` and the web app's files
+    (`/` and every path outside `/v1/` and `/metrics`) needs `Authorization: Bearer KEY`, and a
+    job is visible only to the key that created it (others get 404).
 servers:
   - url: http://127.0.0.1:8080
 security:
   - {}
   - bearer: []
 paths:
+  /:
+    get:
+      operationId: webApp
+      summary: The web app (its files are every path outside /v1/ and /metrics)
+      description: |
+        A page to submit, watch, view and download jobs, served from files the set-up installs
+        beside the executable (`--web-dir`), with `Content-Security-Policy` (same origin only),
+        a strong `ETag` and `Cache-Control: no-cache` (files under `/vendor/` carry their
+        version in their name and are `immutable`).
+      security: [{}]
+      responses:
+        '200':
+          description: The page.
+          headers:
+            Content-Security-Policy: {schema: {type: string}, required: true}
+            ETag: {schema: {type: string}, required: true}
+          content:
+            text/html:
+              schema: {type: string}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '404': {$ref: '#/components/responses/Problem'}
+  /v1/limits:
+    get:
+      operationId: getLimits
+      summary: What a submission form needs to know before it has a key
+      description: |
+        Whether an API key is required, the limits every uploaded image is checked against, and
+        each user-facing parameter's default and range. Needs no key.
+      security: [{}]
+      responses:
+        '200':
+          description: The limits.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Limits'}
   /v1/jobs:
     post:
       operationId: createJob
@@ -121,11 +157,19 @@ paths:
       - $ref: '#/components/parameters/JobId'
     get:
       operationId: jobEvents
+      parameters:
+        - name: Last-Event-ID
+          in: header
+          required: false
+          schema: {type: string, pattern: '^[a-z]+\.[a-z]+\.[0-9]{1,4}\.[0-9]{1,6}$'}
       summary: Server-Sent Events with the job's state and progress until it ends
       description: |
-        Each event is `event: state` (the state changed) or `event: progress`, with the job
-        resource as JSON in `data`. The stream ends after the job reaches a final state.
-        Comment lines (`: keep-alive`) keep idle streams open.
+        Each event is `event: state` (the state changed) or `event: progress` (progress or
+        the job's live pictures changed), with an `id` and the job resource as JSON in `data`.
+        The stream ends after the job reaches a final state. Comment lines (`: keep-alive`) keep
+        idle streams open. A client that reconnects with the last id it got as `Last-Event-ID`
+        gets no event until the job has changed since (an id this server did not send is
+        ignored: the current job comes at once).
       responses:
         '200':
           description: The event stream.
@@ -141,12 +185,18 @@ paths:
       - name: name
         in: path
         required: true
-        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json]}
+        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png]}
       - $ref: '#/components/parameters/IfNoneMatch'
       - $ref: '#/components/parameters/Range'
     get:
       operationId: getArtifact
-      summary: Download an artifact of a succeeded job
+      summary: Download an artifact of a succeeded job, or a live picture of a running one
+      description: |
+        While a job runs, the pictures its `live.pictures` list (`landmarks_content.png`,
+        `landmarks_style.png` once the geometry is done, then `preview.png`, a frontal render of
+        the texture replaced every few iterations) are served with `Cache-Control: private,
+        no-cache` and an `ETag` of the bytes sent. Once the job has succeeded they are
+        artifacts like the others.
       responses:
         '200': {$ref: '#/components/responses/Artifact'}
         '206': {$ref: '#/components/responses/PartialArtifact'}
@@ -316,7 +366,7 @@ components:
       additionalProperties: false
       required: [name, href, media_type, size, etag]
       properties:
-        name: {type: string, pattern: '^(model\.glb|texture\.png|texture_content\.png|views\.png|result\.json|landmarks\.json|views/(0|[1-9][0-9]{0,2})\.png)$'}
+        name: {type: string, pattern: '^(model\.glb|texture\.png|texture_content\.png|views\.png|result\.json|landmarks\.json|preview\.png|landmarks_content\.png|landmarks_style\.png|views/(0|[1-9][0-9]{0,2})\.png)$'}
         href: {type: string}
         media_type: {type: string, enum: [model/gltf-binary, image/png, application/json]}
         size: {type: integer, minimum: 0}
@@ -325,7 +375,7 @@ components:
       type: object
       additionalProperties: false
       required: [id, state, stage, progress, queue_position, attempts, cancel_requested, created_at,
-                 started_at, finished_at, params, stage_seconds, error, artifacts, links]
+                 started_at, finished_at, params, stage_seconds, error, artifacts, live, links]
       properties:
         id: {type: string, pattern: '^[0-9a-f]{32}$'}
         state: {$ref: '#/components/schemas/JobState'}
@@ -355,6 +405,29 @@ components:
           type: array
           description: Empty until the job has succeeded.
           items: {$ref: '#/components/schemas/Artifact'}
+        live:
+          description: While running, the pipeline's latest report; null otherwise.
+          oneOf:
+            - type: 'null'
+            - type: object
+              additionalProperties: false
+              required: [step, steps, pictures_written, pictures]
+              properties:
+                step: {type: integer, minimum: 0, description: Iteration within the stage.}
+                steps: {type: integer, minimum: 0, description: Iterations of the stage; 0 = unknown.}
+                pictures_written:
+                  type: integer
+                  minimum: 0
+                  description: Counts every write of a picture; fetch again when it changes.
+                pictures:
+                  type: array
+                  items:
+                    type: object
+                    additionalProperties: false
+                    required: [name, href]
+                    properties:
+                      name: {type: string, enum: [landmarks_content.png, landmarks_style.png, preview.png]}
+                      href: {type: string, description: 'The artifact route with ?v=pictures_written, so a new version has a new URL.'}
         links:
           type: object
           additionalProperties: false
@@ -362,6 +435,51 @@ components:
           properties:
             self: {type: string}
             events: {type: string}
+    Range:
+      type: object
+      additionalProperties: false
+      required: [default, minimum, maximum]
+      properties:
+        default: {type: number}
+        minimum: {type: number}
+        maximum: {type: number}
+    Limits:
+      type: object
+      additionalProperties: false
+      required: [api_key_required, upload, params]
+      properties:
+        api_key_required: {type: boolean}
+        upload:
+          type: object
+          additionalProperties: false
+          required: [max_bytes, max_pixels, min_side, media_types]
+          properties:
+            max_bytes: {type: integer, description: Largest image file (413 payload_too_large).}
+            max_pixels: {type: integer, description: Largest width x height (413 image_too_large).}
+            min_side: {type: integer, description: Smallest width or height (422 invalid_image).}
+            media_types: {type: array, items: {type: string}}
+        params:
+          type: object
+          additionalProperties: false
+          required: [preset, seed, style_weight, content_weight, geometry_scale]
+          properties:
+            preset:
+              type: object
+              additionalProperties: false
+              required: [default, choices]
+              properties:
+                default: {type: string}
+                choices: {type: array, items: {type: string}}
+            seed:
+              type: object
+              additionalProperties: false
+              required: [default, minimum]
+              properties:
+                default: {type: integer}
+                minimum: {type: integer}
+            style_weight: {$ref: '#/components/schemas/Range'}
+            content_weight: {$ref: '#/components/schemas/Range'}
+            geometry_scale: {$ref: '#/components/schemas/Range'}
     JobList:
       type: object
       additionalProperties: false

@@ -138,9 +138,11 @@ int run_bench(Args& args) {
   std::signal(SIGINT, stop_child_and_exit);
   std::signal(SIGTERM, stop_child_and_exit);
   json runs = json::array();
-  std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %8s %9s %7s %7s\n", "preset", "pair", "iters",
-              "view", "geom_s", "tex_s", "export_s", "score_s", "total_s", "s/iter", "peak_MiB",
-              "id_cos", "style_d");
+  // pict_%: the pictures a client watches a job by (stage_seconds.pictures) as a share of the
+  // whole job's wall time (issue 12 keeps it under 3 %).
+  std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %6s %8s %8s %9s %7s %7s\n", "preset", "pair",
+              "iters", "view", "geom_s", "tex_s", "export_s", "score_s", "pict_s", "pict_%",
+              "total_s", "s/iter", "peak_MiB", "id_cos", "style_d");
   for (const std::string& preset : presets) {
     for (const Pair& pair : pairs) {
       const fs::path dir = out / preset / pair.name;
@@ -181,15 +183,18 @@ int run_bench(Args& args) {
         const json& r = result.at("scores").value("result", json::object());
         return r.contains(name) ? r.at(name).get<double>() : std::nan("");
       };
-      std::printf("%-8s %-46s %5.0f %5.0f %8.1f %8.1f %8.1f %8.1f %8.1f %8.3f %9.0f %7.3f %7.3f\n",
-                  preset.c_str(), pair.name.c_str(), iterations,
-                  number_at(result, tex / "view_size"),
-                  number_at(result, json::json_pointer("/stage_seconds/geometry")),
-                  number_at(result, json::json_pointer("/stage_seconds/texture")),
-                  number_at(result, json::json_pointer("/stage_seconds/export")),
-                  number_at(result, json::json_pointer("/stage_seconds/scoring")),
-                  child.wall_seconds, run["seconds_per_iteration"].get<double>(),
-                  child.peak_rss_mib, score("identity_cosine"), score("style_distance"));
+      const double pictures = number_at(result, json::json_pointer("/stage_seconds/pictures"));
+      std::printf(
+          "%-8s %-46s %5.0f %5.0f %8.1f %8.1f %8.1f %8.1f %8.2f %6.2f %8.1f %8.3f %9.0f %7.3f "
+          "%7.3f\n",
+          preset.c_str(), pair.name.c_str(), iterations, number_at(result, tex / "view_size"),
+          number_at(result, json::json_pointer("/stage_seconds/geometry")),
+          number_at(result, json::json_pointer("/stage_seconds/texture")),
+          number_at(result, json::json_pointer("/stage_seconds/export")),
+          number_at(result, json::json_pointer("/stage_seconds/scoring")), pictures,
+          100 * pictures / child.wall_seconds, child.wall_seconds,
+          run["seconds_per_iteration"].get<double>(), child.peak_rss_mib, score("identity_cosine"),
+          score("style_distance"));
       std::fflush(stdout);
       runs.push_back(run);
     }

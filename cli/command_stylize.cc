@@ -20,7 +20,7 @@ using nlohmann::json;
 int run_stylize_command(Args& args) {
   args.parse({"content", "style", "out", "preset", "seed", "style-weight", "content-weight",
               "scale", "iterations", "view-size", "texture-size", "content-landmarks",
-              "style-landmarks", "feature-net", "score-every", "detail-levels"},
+              "style-landmarks", "feature-net", "score-every", "preview-every", "detail-levels"},
              {"no-views"});
   if (args.help()) return 0;
   args.expect_positionals(0, 0, "flags only (see --help)");
@@ -39,6 +39,7 @@ int run_stylize_command(Args& args) {
   extras.feature_net = args.value_or("feature-net", "");
   extras.write_views = !args.has("no-views");
   extras.score_every = args.int_or("score-every", extras.score_every, 0, 5000);
+  extras.preview_every = args.int_or("preview-every", extras.preview_every, 0, 5000);
   extras.detail_levels = args.int_or("detail-levels", extras.detail_levels, -1, 4);
 
   const ProgressFn progress = [&](const JobProgress& p) {
@@ -60,7 +61,8 @@ P3D_COMMAND("stylize",
             "stylize --content PHOTO --style ARTWORK --out DIR [--preset fast|default|high] "
             "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
             "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
-            "[--feature-net NAME] [--score-every N] [--detail-levels N] [--no-views]",
+            "[--feature-net NAME] [--score-every N] [--preview-every N] [--detail-levels N] "
+            "[--no-views]",
             "stylize a photo after an artwork: model.glb, texture, views, result.json",
             run_stylize_command);
 

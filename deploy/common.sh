@@ -12,6 +12,19 @@ as_root() {
   if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi
 }
 
+# npm_ci_locked DIR: installs DIR's npm packages exactly as its package-lock.json pins them
+# (npm checks each tarball against the lock file's integrity hash), unless that lock file is
+# the one already installed.
+npm_ci_locked() {
+  local dir=$1
+  if [ ! -f "$dir/node_modules/.package-lock.json" ] ||
+     ! cmp -s "$dir/package-lock.json" "$dir/node_modules/.p3d-lock"; then
+    log "npm: installing the packages of ${dir#"$P3D_ROOT"/}"
+    (cd "$dir" && npm ci --silent --no-audit --no-fund)
+    cp "$dir/package-lock.json" "$dir/node_modules/.p3d-lock"
+  fi
+}
+
 # table_rows FILE: prints the non-comment, non-empty lines of a TSV table.
 table_rows() { grep -v -e '^#' -e '^[[:space:]]*$' "$1"; }
 

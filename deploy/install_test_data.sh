@@ -1,16 +1,12 @@
 #!/usr/bin/env bash
-# Installs what only the tests need: the Node.js reference tools (tests/node, pinned by its
-# package-lock.json) and real photos unpacked from Debian packages (deploy/test_data.tsv).
+# Installs what only the tests need: the Node.js reference tools (tests/node) and the browser
+# tests' packages (tests/browser), each pinned by its package-lock.json, and real photos
+# unpacked from Debian packages (deploy/test_data.tsv).
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
 
-node_dir="$P3D_ROOT/tests/node"
-if [ ! -f "$node_dir/node_modules/.package-lock.json" ] ||
-   ! cmp -s "$node_dir/package-lock.json" "$node_dir/node_modules/.p3d-lock"; then
-  log "npm: installing test tools in tests/node"
-  (cd "$node_dir" && npm ci --silent --no-audit --no-fund)
-  cp "$node_dir/package-lock.json" "$node_dir/node_modules/.p3d-lock"
-fi
+npm_ci_locked "$P3D_ROOT/tests/node"
+npm_ci_locked "$P3D_ROOT/tests/browser"  # playwright-core and axe-core for the browser tests
 
 photos="$P3D_CACHE_DIR/test-photos"
 mkdir -p "$photos"

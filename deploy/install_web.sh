@@ -5,11 +5,5 @@
 # run time.
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
-web="$P3D_ROOT/web"
-if [ ! -f "$web/node_modules/.package-lock.json" ] ||
-   ! cmp -s "$web/package-lock.json" "$web/node_modules/.p3d-lock"; then
-  log "npm: installing the web app's packages in web/"
-  (cd "$web" && npm ci --silent --no-audit --no-fund)
-  cp "$web/package-lock.json" "$web/node_modules/.p3d-lock"
-fi
-log "web app packages: ready in $web/node_modules"
+npm_ci_locked "$P3D_ROOT/web"
+log "web app packages: ready in $P3D_ROOT/web/node_modules"

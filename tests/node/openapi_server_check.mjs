@@ -146,6 +146,8 @@ async function waitFinished(id) {
 try {
   await call("healthz", "GET", "/healthz");
   await call("readyz", "GET", "/readyz");
+  await call("limits", "GET", "/v1/limits");
+  await call("web app", "GET", "/");
   const created = await call("create", "POST", "/v1/jobs", { body: jobForm('{"seed": 3, "preset": "fast"}'), headers: { "Idempotency-Key": "k-1" } });
   if (created.status !== 202) fail("create: expected 202, got " + created.status);
   const id = created.body.id;

@@ -554,10 +554,11 @@ TEST_F(ServerTest, HealthReadinessAndMetrics) {
   EXPECT_EQ(client_->Get("/readyz")->status, 200);
   const std::string id = submit();
   wait_finished(*client_, id);
-  client_->Get("/nowhere");
+  client_->Get("/v1/nowhere");
+  client_->Get("/nowhere.js");  // outside the API: a (missing) file of the web app
   // A request is counted after its response is sent: poll until the 404 shows up.
   auto res = client_->Get("/metrics");
-  for (int i = 0; i < 100 && res && res->body.find("route=\"other\"") == std::string::npos; ++i) {
+  for (int i = 0; i < 100 && res && res->body.find("route=\"web\"") == std::string::npos; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     res = client_->Get("/metrics");
   }
@@ -571,6 +572,7 @@ TEST_F(ServerTest, HealthReadinessAndMetrics) {
           "portrait3d_http_requests_total{route=\"/v1/jobs\",method=\"POST\",status=\"202\"} 1\n"),
       std::string::npos);
   EXPECT_NE(m.find("route=\"other\",method=\"GET\",status=\"404\""), std::string::npos);
+  EXPECT_NE(m.find("route=\"web\",method=\"GET\",status=\"404\""), std::string::npos);
 }
 
 TEST_F(ServerTest, FinishedJobsExpireAfterTheRetentionTime) {
