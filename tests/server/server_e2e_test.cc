@@ -180,6 +180,10 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
     return true;
   });
   ASSERT_TRUE(in_texture(last)) << stream;
+  // Once the geometry is done the landmark pictures are shown, before the texture stage.
+  ASSERT_TRUE(last["live"].is_object()) << last.dump();
+  EXPECT_EQ(last["live"]["pictures"][0]["name"], "landmarks_content.png") << last.dump();
+  EXPECT_EQ(last["live"]["pictures"][1]["name"], "landmarks_style.png") << last.dump();
   kill(first.pid, SIGKILL);
   waitpid(first.pid, nullptr, 0);
 
@@ -195,6 +199,8 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
       });
   ASSERT_TRUE(followed) << httplib::to_string(followed.error()) << "\n" << events;
   EXPECT_NE(events.find("event: progress"), std::string::npos);
+  // The texture's preview is announced while the job runs (at iterations 0 and 8 of 8).
+  EXPECT_NE(events.find("/artifacts/preview.png?v="), std::string::npos) << events;
   const auto job = wait_finished(again, id, 3000);
   ASSERT_EQ(job["state"], "succeeded") << job.dump() << "\n" << read_all(log);
   EXPECT_EQ(job["attempts"], 2);
@@ -212,7 +218,8 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
       "node " + std::string(P3D_SOURCE_DIR) + "/tests/node/gltf_validate.mjs " + model.string());
   EXPECT_EQ(validated.status, 0) << validated.output;
   for (const std::string name :
-       {"texture.png", "texture_content.png", "views.png", "result.json", "landmarks.json"}) {
+       {"texture.png", "texture_content.png", "views.png", "result.json", "landmarks.json",
+        "preview.png", "landmarks_content.png", "landmarks_style.png"}) {
     auto a = again.Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str());
     EXPECT_EQ(a->status, 200) << name;
   }

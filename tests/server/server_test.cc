@@ -571,7 +571,7 @@ TEST_F(ServerTest, HealthReadinessAndMetrics) {
       m.find(
           "portrait3d_http_requests_total{route=\"/v1/jobs\",method=\"POST\",status=\"202\"} 1\n"),
       std::string::npos);
-  EXPECT_NE(m.find("route=\"other\",method=\"GET\",status=\"404\""), std::string::npos);
+  EXPECT_NE(m.find("route=\"other\",method=\"GET\",status=\"404\""), std::string::npos) << m;
   EXPECT_NE(m.find("route=\"web\",method=\"GET\",status=\"404\""), std::string::npos);
 }
 

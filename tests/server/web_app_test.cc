@@ -7,6 +7,7 @@
 
 #include <fstream>
 
+#include "proto/error.h"
 #include "server/server.h"
 #include "server/web_app.h"
 #include "tests/server/server_support.h"
