@@ -8,8 +8,14 @@
 namespace p3d::server {
 namespace fs = std::filesystem;
 
+// The one hash is the stylesheet @google/model-viewer 4.4.0 adds to the document for itself
+// (the browser test, tests/browser, fails when an upgrade changes it, and Chromium's console
+// names the new hash). 'wasm-unsafe-eval' lets the viewer compile the WebAssembly decoders it
+// bundles; it allows no JavaScript eval.
 const char* const kWebContentSecurityPolicy =
-    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
+    "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; "
+    "style-src 'self' 'sha256-PXtZZkJMMyc18o/DN1ZEFOJ2qEGq95IQbVaJFMOXOb0='; "
+    "img-src 'self' blob: data:; "
     "connect-src 'self' blob: data:; worker-src 'self' blob:; object-src 'none'; "
     "base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 

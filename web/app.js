@@ -308,7 +308,9 @@ function showLive(job) {
     img.dataset.href = picture.href;
     showPicture(img, picture.href).catch(() => {});  // the next event brings a newer one
     if (picture.name === 'preview.png') {
-      $('live-preview-caption').textContent = `Texture after step ${job.live.step} of ${job.live.steps}`;
+      $('live-preview-caption').textContent = job.stage === 'texture'
+        ? `Texture preview at painting step ${job.live.step} of ${job.live.steps}`
+        : 'The painted texture';
     }
   }
 }

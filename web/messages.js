@@ -13,16 +13,22 @@ export function formatMegapixels(pixels) {
 
 const PART_NAMES = { content: 'content photo', style: 'style artwork' };
 
+// A problem's detail, or a failed job's error message (GET /v1/jobs/{id}: error.message).
+function detailOf(problem) {
+  return problem.detail || problem.message || '';
+}
+
 // Which image a problem is about: its field, or the "content ..." / "style ..." its detail
 // starts with (the pipeline's messages name the image).
 function partOf(problem) {
-  const text = `${problem.field || ''} ${problem.detail || ''}`.toLowerCase();
+  const text = `${problem.field || ''} ${detailOf(problem)}`.toLowerCase();
   if (/^\s*content|content image|content photo/.test(text)) return 'content';
   if (/^\s*style|style image|style artwork/.test(text)) return 'style';
   return '';
 }
 
-// `limits` is GET /v1/limits (for the numbers a sentence quotes); it may be null.
+// `problem` is a problem+json body or a failed job's error; `limits` is GET /v1/limits (for the
+// numbers a sentence quotes) and may be null.
 export function describeProblem(problem, limits) {
   const part = partOf(problem);
   const image = part ? `The ${PART_NAMES[part]}` : 'An image';
@@ -47,7 +53,7 @@ export function describeProblem(problem, limits) {
         (upload ? ` of ${formatMegapixels(upload.max_pixels)}` : '') + '. Scale it down and ' +
         'try again.';
     case 'invalid_argument':
-      return `A setting was refused: ${problem.detail}. Change it and try again.`;
+      return `A setting was refused: ${detailOf(problem)}. Change it and try again.`;
     case 'unauthenticated':
       return 'The service needs a valid API key. Enter the key you were given in the API key ' +
         'field and try again.';
@@ -75,7 +81,7 @@ export function describeProblem(problem, limits) {
       return 'The service could not read the request. Reload the page and try again.';
     default:
       return 'Something went wrong on the server' +
-        (problem.detail ? ` (${problem.detail})` : '') + '. Try again; if it happens again, ' +
+        (detailOf(problem) ? ` (${detailOf(problem)})` : '') + '. Try again; if it happens again, ' +
         'report it with the job id.';
   }
 }

@@ -32,7 +32,9 @@ const require = createRequire(import.meta.url);
 const axeSource = readFileSync(require.resolve('axe-core/axe.min.js'), 'utf8');
 const CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
   '--no-first-run', '--disable-background-networking', '--disable-component-update',
-  '--disable-sync'];
+  '--disable-sync',
+  // --disable-gpu leaves WebGL to SwiftShader, which Chromium now runs only when asked to.
+  '--enable-unsafe-swiftshader'];
 // Small real jobs: the whole pipeline, a few seconds each on 2 cores.
 const SMALL = '?iterations=12&view_size=96&texture_size=256';
 const started = Date.now();
@@ -56,6 +58,7 @@ function serve(dataDir) {
 }
 
 const shotPaths = [];
+const consoleLog = [];
 async function shot(page, name) {
   const path = join(shots, `${String(shotPaths.length + 1).padStart(2, '0')}-${name}.png`);
   await page.screenshot({ path, fullPage: true });
@@ -102,13 +105,33 @@ async function main() {
     const page = await context.newPage();
     const consoleErrors = [];
     const foreign = [];
-    page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
+    page.on('console', (m) => {
+      consoleLog.push(`${m.type()}: ${m.text()}`);
+      if (m.type() === 'error') consoleErrors.push(m.text());
+    });
     page.on('pageerror', (e) => consoleErrors.push(String(e)));
     page.on('request', (r) => {
       const url = r.url();
       if (!url.startsWith(server.origin) && !url.startsWith('blob:') && !url.startsWith('data:')) foreign.push(url);
     });
 
+    try {
+      await cases(page, server, consoleErrors, foreign);
+    } catch (e) {
+      await shot(page, 'failure').catch(() => {});
+      throw e;
+    }
+  } finally {
+    await browser.close();
+    server.child.kill('SIGTERM');
+    await new Promise((resolve) => server.child.once('exit', resolve));
+    rmSync(dataDir, { recursive: true, force: true });
+  }
+  console.log(`screenshots (${shotPaths.length}):\n${shotPaths.join('\n')}`);
+  console.log(`passed in ${elapsed()}`);
+}
+
+async function cases(page, server, consoleErrors, foreign) {
     // --- the form, with the keyboard alone ---
     await page.goto(`${server.origin}/${SMALL}`);
     await page.waitForSelector('body[data-ready="true"]');
@@ -154,7 +177,7 @@ async function main() {
 
     // --- the result ---
     const glbSrc = await Promise.race([glbLoaded,
-      new Promise((_, reject) => setTimeout(() => reject(new Error('the viewer never fired load')), 90000))]);
+      new Promise((_, reject) => setTimeout(() => reject(new Error('the viewer never fired load')), 30000))]);
     clearInterval(poll);
     assert.match(glbSrc, /^blob:/);
     const moved = [...progressSeen].filter((p) => p > 0 && p < 1);
@@ -230,18 +253,11 @@ async function main() {
     assert.deepEqual(consoleErrors, [], 'console errors');
     assert.deepEqual(foreign, [], 'requests that left the origin');
     console.log(`[${elapsed()}] no console errors, no request left ${server.origin}`);
-  } finally {
-    await browser.close();
-    server.child.kill('SIGTERM');
-    await new Promise((resolve) => server.child.once('exit', resolve));
-    rmSync(dataDir, { recursive: true, force: true });
-  }
-  console.log(`screenshots (${shotPaths.length}):\n${shotPaths.join('\n')}`);
-  console.log(`passed in ${elapsed()}`);
 }
 
 main().catch((e) => {
   console.error(e);
+  console.log(`console of the page:\n${consoleLog.join('\n')}`);
   console.log(`screenshots so far:\n${shotPaths.join('\n')}`);
   process.exit(1);
 });
