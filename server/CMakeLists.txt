@@ -11,6 +11,7 @@ add_library(p3d_server
   store/job_store.cc
   store/postgres_job_store.cc
   store/sqlite_job_store.cc
+  web_app.cc
 )
 target_include_directories(p3d_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_server

@@ -36,3 +36,8 @@ add_dependencies(p3d_server_e2e_test portrait3d)
 p3d_add_test(p3d_job_store_test POSTGRES
   SOURCES job_store_test.cc
   LIBS p3d_server p3d_core SQLite::SQLite3)
+
+# The web app's files and the API the page relies on (limits, live pictures, event ids).
+p3d_add_test(p3d_web_app_test SANITIZE
+  SOURCES web_app_test.cc
+  LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
