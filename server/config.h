@@ -37,6 +37,7 @@ struct ServerConfig {
   int health_port = 8081;
   std::vector<std::string> api_keys;      // empty = no authentication
   std::vector<std::string> cors_origins;  // "*" allows any origin
+  std::filesystem::path web_dir;          // the web app's files; "" = the installed web/
 
   // Resolves the "sized for the machine" defaults for a machine with `cores` cores.
   void size_for_machine(int cores);

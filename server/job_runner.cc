@@ -154,6 +154,7 @@ JobView JobRunner::to_view(const JobRecord& r) {
   if (r.state == JobState::kRunning) {
     v.progress = r.progress;
     v.cancel_requested = r.cancel_requested;
+    if (!r.live.is_null()) v.live = job_progress_from_json(r.live);
   }
   if (r.state == JobState::kQueued) v.queue_position = store_.queue_position(r);
   return v;
@@ -214,6 +215,29 @@ void JobRunner::read_artifact(const std::string& id, const ArtifactInfo& artifac
                               int64_t length,
                               const std::function<bool(const char*, size_t)>& sink) {
   store_.read_file(id, JobStore::FileKind::kArtifact, artifact.name, offset, length, sink);
+}
+
+std::optional<std::string> JobRunner::live_picture(const std::string& id,
+                                                   const std::optional<std::string>& owner,
+                                                   const std::string& name) {
+  const std::optional<JobRecord> record = store_.get(id);
+  if (!record || (owner && record->owner != *owner) || record->live.is_null()) return std::nullopt;
+  const JobProgress live = job_progress_from_json(record->live);
+  // Only names the pipeline reported, so the request's name is never joined unchecked.
+  if (std::find(live.pictures.begin(), live.pictures.end(), name) == live.pictures.end()) {
+    return std::nullopt;
+  }
+  std::string bytes;
+  try {
+    store_.read_file(id, JobStore::FileKind::kLive, name, 0, INT64_MAX,
+                     [&bytes](const char* data, size_t size) {
+                       bytes.append(data, size);
+                       return true;
+                     });
+  } catch (const Error&) {  // the job ended since the lookup; the picture is an artifact now
+    return std::nullopt;
+  }
+  return bytes;
 }
 
 uint64_t JobRunner::wait_for_change(uint64_t seen, std::chrono::milliseconds timeout) {
@@ -319,15 +343,22 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
     work = paths.work_dir;
     const JobInput input{paths.content, paths.style, parse_job_params(job.params), work};
     spdlog::info("job started, attempt {}", job.attempts);
-    const ProgressFn progress = [this, &running, &job](const JobProgress& p) {
-      // Written when the stage or the shown permille changes: what a client can see.
+    const ProgressFn progress = [this, &running, &job, &work](const JobProgress& p) {
+      // Written when what a client can see changes: stage, shown permille, step or pictures.
       const int permille = int(std::clamp(p.fraction, 0.0, 1.0) * 1000);
       const bool new_stage = p.stage != running->stage;
-      if (!new_stage && permille == running->progress_permille) return;
+      const bool new_pictures = p.pictures_written != running->pictures_written;
+      if (!new_stage && !new_pictures && permille == running->progress_permille &&
+          p.step == running->step) {
+        return;
+      }
       running->stage = p.stage;
       running->progress_permille = permille;
+      running->step = p.step;
+      running->pictures_written = p.pictures_written;
+      if (new_pictures) publish_pictures(job.id, work, p.pictures, *running);
       store_.set_progress(job.id, p.stage, std::clamp(p.fraction, 0.0, 1.0),
-                          json{{"step", p.step}, {"steps", p.steps}});
+                          job_progress_to_json(p));
       if (new_stage) spdlog::info("stage {}", p.stage);
     };
     const JobOutcome outcome = job_fn_(input, progress, running->cancel);
@@ -341,6 +372,21 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
   const auto seconds = std::chrono::duration_cast<std::chrono::seconds>(Clock::now() - started);
   std::lock_guard<std::mutex> lock(mutex_);
   last_job_seconds_ = int(seconds.count());
+}
+
+void JobRunner::publish_pictures(const std::string& id, const fs::path& work,
+                                 const std::vector<std::string>& pictures, Running& running) {
+  for (const std::string& name : pictures) {
+    if (!is_live_picture_name(name)) continue;
+    std::error_code error;
+    const auto written = fs::last_write_time(work / name, error);
+    if (error) continue;
+    // Only the pictures rewritten since the last report travel to a shared store.
+    auto& seen = running.picture_times[name];
+    if (seen == written) continue;
+    seen = written;
+    store_.publish_live_file(id, name);
+  }
 }
 
 void JobRunner::finish_job(const JobRecord& job, const std::shared_ptr<Running>& running,

@@ -78,6 +78,12 @@ class JobRunner {
   // Streams part of an artifact found by artifact(); throws kNotFound when it is gone since.
   void read_artifact(const std::string& id, const ArtifactInfo& artifact, int64_t offset,
                      int64_t length, const std::function<bool(const char*, size_t)>& sink);
+  // The latest bytes of a picture a running job has shown so far (JobProgress::pictures);
+  // nullopt when the job is not running or has not written it. Read in one piece, so a client
+  // gets one whole version although the job replaces it as it goes.
+  std::optional<std::string> live_picture(const std::string& id,
+                                          const std::optional<std::string>& owner,
+                                          const std::string& name);
 
   // Blocks until anything about any job changes or `timeout` passes; returns the change count.
   uint64_t wait_for_change(uint64_t seen, std::chrono::milliseconds timeout);
@@ -100,12 +106,16 @@ class JobRunner {
     std::atomic<bool> lost{false};     // the lease lapsed; another worker may have the job
     std::string stage;                 // last stage and progress written to the store
     int progress_permille = -1;
+    int step = -1, pictures_written = 0;
+    std::map<std::string, std::filesystem::file_time_type> picture_times;  // published versions
   };
 
   void worker_loop(int index);
   void janitor_loop();
   void heartbeat_loop();
   void run_job(const JobRecord& job, const std::shared_ptr<Running>& running);
+  void publish_pictures(const std::string& id, const std::filesystem::path& work,
+                        const std::vector<std::string>& pictures, Running& running);
   void finish_job(const JobRecord& job, const std::shared_ptr<Running>& running,
                   const std::filesystem::path& work, const JobOutcome* outcome,
                   const std::optional<JobFailure>& failure);
