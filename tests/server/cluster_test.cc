@@ -204,7 +204,7 @@ class Cluster {
   ServiceProcess& worker(size_t i) { return *workers_.at(i); }
   size_t workers() const { return workers_.size(); }
 
-  // The worker whose log shows job `id` started as attempt `attempt`; -1 when none (yet).
+  // The first worker whose log shows job `id` started as attempt `attempt`; -1 when none (yet).
   int holder(const std::string& id, int attempt) {
     const std::string started = "job started, attempt " + std::to_string(attempt);
     for (size_t i = 0; i < workers_.size(); ++i) {
@@ -733,16 +733,16 @@ TEST(ClusterTest, SigtermDrainRequeuesTheJobForAnotherWorkerWithoutCountingTheAt
   EXPECT_EQ(count_job_lines(stopped_log, id, "job requeued by shutdown"), 1) << stopped_log;
   EXPECT_EQ(count_job_lines(stopped_log, id, "job succeeded"), 0) << stopped_log;
 
-  poll_job(
-      api, id, [&](const json&) { return cluster.holder(id, 1) == other; }, 30s, 20ms);
+  // The other worker takes it at once: release notifies the queue.
+  const auto other_log = [&] { return cluster.worker(other).log(); };
+  EXPECT_EQ(await_job_lines(other_log, id, "job started, attempt 1", 30s), 1) << other_log();
   const double restart_s = seconds_since(signaled);
   const json job = poll_job(api, id, is_terminal, 180s, 100ms);
   const double finish_s = seconds_since(signaled);
   ASSERT_EQ(text(job, "state"), "succeeded") << job.dump() << "\n" << cluster.all_logs();
   EXPECT_EQ(number(job, "attempts"), 1) << "the cut-short attempt was counted: " << job.dump();
-  const auto other_log = [&] { return cluster.worker(other).log(); };
   EXPECT_EQ(await_job_lines(other_log, id, "job succeeded"), 1) << other_log();
-  EXPECT_EQ(count_job_lines(other_log(), id, "job started, attempt 1"), 1) << other_log();
+  EXPECT_LT(restart_s, 10.0) << "the requeued job waited for a worker";
 
   std::printf(
       "[cluster] SIGTERM to worker %d in stage texture (--shutdown-grace 1s): it exited %s "
