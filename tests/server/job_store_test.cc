@@ -232,7 +232,7 @@ TEST_F(PostgresStoreTest, ACancelOnOneReplicaStopsTheJobOnAnotherWithinTwoSecond
   options.exclusive_store = false;
   const JobFn waits_for_cancel = [](const JobInput&, const ProgressFn& progress,
                                     const std::atomic<bool>& cancel) {
-    progress({"texture", 1, 100, 0.01});
+    progress({"texture", 1, 100, 0.01, {}, 0});
     const auto until = Clock::now() + std::chrono::seconds(20);
     while (!cancel && Clock::now() < until) std::this_thread::sleep_for(milliseconds(5));
     if (cancel) throw Error(ErrorCode::kCanceled, "canceled");
