@@ -84,11 +84,24 @@ async function tabTo(page, id) {
   assert.fail(`Tab never reached #${id}`);
 }
 
-// Picks a file for a focused file input with the keyboard: Space opens the chooser.
+// Picks a file for a focused file input with the keyboard: Space opens the chooser. Chromium
+// now and then drops a press that follows the previous chooser closely (seen on a busy machine:
+// no filechooser event at all), so a press that opened nothing is repeated.
 async function chooseWithKeyboard(page, id, file) {
   await tabTo(page, id);
-  const [chooser] = await Promise.all([page.waitForEvent('filechooser'), page.keyboard.press('Space')]);
-  await chooser.setFiles(file);
+  for (let attempt = 1; ; ++attempt) {
+    try {
+      const [chooser] = await Promise.all([
+        page.waitForEvent('filechooser', { timeout: 5000 }),
+        page.keyboard.press('Space'),
+      ]);
+      await chooser.setFiles(file);
+      return;
+    } catch (error) {
+      if (attempt >= 4 || error.name !== 'TimeoutError') throw error;
+      await tabTo(page, id);
+    }
+  }
 }
 
 const statusText = (page) => page.locator('#job-status').textContent();

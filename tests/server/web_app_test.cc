@@ -255,7 +255,9 @@ TEST_F(WebAppTest, EventsHaveIdsAndAReconnectWithLastEventIdSendsOnlyWhatIsNew) 
   const std::vector<std::string> first = read_events(server_->port(), path, 1, {}, 5);
   ASSERT_EQ(first.size(), 1u);
   const std::string event_id = field_of(first[0], "id");
-  EXPECT_EQ(event_id, "running.texture.500.1");
+  // The job's version: it grows with every change, the same on every replica.
+  EXPECT_FALSE(event_id.empty());
+  EXPECT_EQ(event_id.find_first_not_of("0123456789"), std::string::npos) << event_id;
   EXPECT_EQ(json::parse(field_of(first[0], "data"))["live"]["pictures_written"], 1);
 
   // Reconnecting with that id: nothing until the job changes, then its end.
