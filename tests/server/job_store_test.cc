@@ -297,6 +297,23 @@ TEST_F(PostgresStoreTest, FilesTravelBetweenStoresAndStreamInRanges) {
   std::ifstream in(paths.content, std::ios::binary);
   EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), content);
   EXPECT_TRUE(fs::is_empty(paths.work_dir));
+  // A live picture, replaced while the job runs, is read whole on another store each time.
+  auto read_live = [&](JobStore& store) {
+    std::string out;
+    store.read_file("job-files", JobStore::FileKind::kLive, "preview.png", 0, INT64_MAX,
+                    [&](const char* data, size_t size) {
+                      out.append(data, size);
+                      return true;
+                    });
+    return out;
+  };
+  for (unsigned version = 1; version <= 2; ++version) {
+    const std::string picture = random_bytes(300000 * version, 10 + version);
+    std::ofstream(paths.work_dir / "preview.png", std::ios::binary) << picture;
+    worker->publish_live_file("job-files", "preview.png");
+    EXPECT_EQ(read_live(*other), picture);
+  }
+  fs::remove(paths.work_dir / "preview.png");
   const std::string model = random_bytes(2500000, 3);
   std::ofstream(paths.work_dir / "model.glb", std::ios::binary) << model;
   std::ofstream(paths.work_dir / "result.json", std::ios::binary) << "";
@@ -304,6 +321,7 @@ TEST_F(PostgresStoreTest, FilesTravelBetweenStoresAndStreamInRanges) {
   done.artifacts = {{"model.glb", int64_t(model.size()), "x"}, {"result.json", 0, "y"}};
   ASSERT_TRUE(worker->finish("job-files", "w", done));
   EXPECT_FALSE(fs::exists(paths.work_dir));  // the worker's scratch copy is gone
+  EXPECT_THROW(read_live(*other), Error);    // live pictures end with the job
   EXPECT_EQ(read_all(*other, "job-files", "model.glb", 0, int64_t(model.size())), model);
   const int64_t across = (1 << 20) - 7;  // a range over a chunk boundary
   EXPECT_EQ(read_all(*other, "job-files", "model.glb", across, 100), model.substr(across, 100));
