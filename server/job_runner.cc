@@ -43,11 +43,13 @@ std::string make_worker_name() {
 }
 
 // Compute threads yield the CPU to the HTTP threads: a job uses every core for tens of
-// seconds, and at equal priority a status request waits behind it for whole time slices.
-// Linux keeps the nice value per thread and new threads inherit it, so this covers the
-// job's own thread pool, which the worker thread creates on its first parallel region.
+// seconds, and at equal priority a status request waits behind it for whole time slices
+// (server/bench/bench_server.sh: p99 12 ms at nice 10, 9.4 ms at nice 19). Not SCHED_IDLE:
+// a starved compute thread holding the store's lock (progress writes) would stall the API.
+// Linux keeps the nice value per thread and new threads inherit it, so this covers the job's
+// own thread pool, which the worker thread creates on its first parallel region.
 void lower_compute_priority() {
-  constexpr int kComputeNice = 10;
+  constexpr int kComputeNice = 19;
   if (setpriority(PRIO_PROCESS, id_t(syscall(SYS_gettid)), kComputeNice) != 0) {
     spdlog::debug("cannot lower the compute threads' priority");
   }
