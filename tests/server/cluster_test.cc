@@ -260,6 +260,20 @@ bool have_photos() {
 #define REQUIRE_PHOTOS() \
   if (!have_photos()) GTEST_SKIP() << "run deploy/install_test_data.sh"
 
+// Waits until job `id` is mid-job: running, computing (a stage reported), and its worker known
+// from the logs (*worker, -1 if it never was). Returns the job's last view.
+json wait_computing(Cluster& cluster, httplib::Client& api, const std::string& id, int* worker) {
+  *worker = -1;
+  return poll_job(
+      api, id,
+      [&](const json& job) {
+        if (is_terminal(job)) return true;
+        if (text(job, "state") != "running" || text(job, "stage").empty()) return false;
+        return (*worker = cluster.holder(id, 1)) >= 0;
+      },
+      120s);
+}
+
 TEST(ClusterTest, ThirtyJobsOverTwoReplicasAndThreeWorkersRunOnceAndServeEverywhere) {
   REQUIRE_PHOTOS();
   const auto test_start = Clock::now();
@@ -418,16 +432,8 @@ TEST(ClusterTest, WorkerKilledMidJobIsReplacedByAnotherWorker) {
 
   const std::string id = submit(api, small_params(12, 7));
   ASSERT_FALSE(id.empty());
-  // Mid-job: running, computing (a stage reported), and its worker known from the logs.
   int victim = -1;
-  const json running = poll_job(
-      api, id,
-      [&](const json& job) {
-        if (is_terminal(job)) return true;
-        if (text(job, "state") != "running" || text(job, "stage").empty()) return false;
-        return (victim = cluster.holder(id, 1)) >= 0;
-      },
-      120s);
+  const json running = wait_computing(cluster, api, id, &victim);
   ASSERT_GE(victim, 0) << running.dump() << "\n" << cluster.all_logs();
   ASSERT_EQ(number(running, "attempts"), 1) << running.dump();
   const std::string stage_at_kill = text(running, "stage");
@@ -493,14 +499,7 @@ TEST(ClusterTest, CancelAcceptedForAJobOfADeadWorkerIsNotRunAgain) {
   const std::string id = submit(api, small_params(12, 11));
   ASSERT_FALSE(id.empty());
   int victim = -1;
-  const json running = poll_job(
-      api, id,
-      [&](const json& job) {
-        if (is_terminal(job)) return true;
-        if (text(job, "state") != "running" || text(job, "stage").empty()) return false;
-        return (victim = cluster.holder(id, 1)) >= 0;
-      },
-      120s);
+  const json running = wait_computing(cluster, api, id, &victim);
   ASSERT_GE(victim, 0) << running.dump() << "\n" << cluster.all_logs();
   const int idle = 1 - victim;
   cluster.worker(victim).kill9();
