@@ -181,6 +181,20 @@ class Cluster {
     return *workers_.back();
   }
 
+  // The layout of the fault tests: one API replica and two workers (`worker_extra` for both).
+  void add_api_and_two_workers(const std::vector<std::string>& worker_extra = {}) {
+    add_api("api");
+    add_worker("worker-0", worker_extra);
+    add_worker("worker-1", worker_extra);
+  }
+
+  // A client of API replica `i` that waits up to a minute for an answer.
+  std::unique_ptr<httplib::Client> client(size_t i) {
+    auto c = std::make_unique<httplib::Client>("127.0.0.1", api(i).port());
+    c->set_read_timeout(60);
+    return c;
+  }
+
   // Every process started so far listens (its log says so), or a failure with their logs.
   ::testing::AssertionResult all_listening(std::chrono::seconds timeout = 120s) {
     const auto deadline = Clock::now() + timeout;
@@ -423,12 +437,10 @@ TEST(ClusterTest, WorkerKilledMidJobIsReplacedByAnotherWorker) {
   REQUIRE_PHOTOS();
   const auto test_start = Clock::now();
   Cluster cluster;
-  cluster.add_api("api");
-  cluster.add_worker("worker-0");
-  cluster.add_worker("worker-1");
+  cluster.add_api_and_two_workers();
   ASSERT_TRUE(cluster.all_listening());
-  httplib::Client api("127.0.0.1", cluster.api(0).port());
-  api.set_read_timeout(60);
+  const auto client = cluster.client(0);
+  httplib::Client& api = *client;
 
   const std::string id = submit(api, small_params(12, 7));
   ASSERT_FALSE(id.empty());
@@ -489,12 +501,10 @@ TEST(ClusterTest, CancelAcceptedForAJobOfADeadWorkerIsNotRunAgain) {
   REQUIRE_PHOTOS();
   const auto test_start = Clock::now();
   Cluster cluster;
-  cluster.add_api("api");
-  cluster.add_worker("worker-0");
-  cluster.add_worker("worker-1");
+  cluster.add_api_and_two_workers();
   ASSERT_TRUE(cluster.all_listening());
-  httplib::Client api("127.0.0.1", cluster.api(0).port());
-  api.set_read_timeout(60);
+  const auto client = cluster.client(0);
+  httplib::Client& api = *client;
 
   const std::string id = submit(api, small_params(12, 11));
   ASSERT_FALSE(id.empty());
@@ -695,12 +705,10 @@ TEST(ClusterTest, SigtermDrainRequeuesTheJobForAnotherWorkerWithoutCountingTheAt
   REQUIRE_PHOTOS();
   const auto test_start = Clock::now();
   Cluster cluster;
-  cluster.add_api("api");
-  cluster.add_worker("worker-0", {"--shutdown-grace", "1s"});
-  cluster.add_worker("worker-1", {"--shutdown-grace", "1s"});
+  cluster.add_api_and_two_workers({"--shutdown-grace", "1s"});
   ASSERT_TRUE(cluster.all_listening());
-  httplib::Client api("127.0.0.1", cluster.api(0).port());
-  api.set_read_timeout(60);
+  const auto client = cluster.client(0);
+  httplib::Client& api = *client;
 
   // In its texture iterations, ~8 s of work ahead: more than the 1 s grace.
   const std::string id = submit(api, small_params(16, 9));
