@@ -145,7 +145,9 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '202':
-          description: The running job; cancel_requested is true.
+          description: >-
+            The stop was asked for. The body is the job as it is now: running with
+            cancel_requested true, or already canceled when its worker stopped before the reply.
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}

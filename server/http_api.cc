@@ -206,7 +206,8 @@ void list_jobs(ApiContext& ctx, const Request& req, Response& res) {
 void delete_job(ApiContext& ctx, const Request& req, Response& res) {
   const std::string id = req.matches[1];
   const auto owner = owner_of(ctx, req);
-  switch (ctx.runner.cancel(id, owner)) {
+  const CancelOutcome outcome = ctx.runner.cancel(id, owner);
+  switch (outcome) {
     case CancelOutcome::kNotFound:
       throw not_found(id);
     case CancelOutcome::kDeleted:
@@ -214,9 +215,12 @@ void delete_job(ApiContext& ctx, const Request& req, Response& res) {
       return;
     case CancelOutcome::kCanceled:
     case CancelOutcome::kCancelRequested: {
+      // The status says what this request did; the body is the job as it is now, which for a
+      // running job may already be canceled (its worker saw the flag before this read).
+      const int status = outcome == CancelOutcome::kCanceled ? 200 : 202;
       const auto job = ctx.runner.view(id, owner);
       if (!job) throw not_found(id);
-      send_json(res, job->state == JobState::kCanceled ? 200 : 202, job_to_json(*job));
+      send_json(res, status, job_to_json(*job));
       return;
     }
   }

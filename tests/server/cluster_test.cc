@@ -670,7 +670,9 @@ TEST(ClusterTest, CancelThroughTheOtherReplicaStopsTheJobWithinTwoSeconds) {
   const double delete_s = seconds_since(asked);
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 202) << res->body;
-  EXPECT_EQ(body_of(res)["cancel_requested"], true) << res->body;
+  const json flagged = body_of(res);  // still running and flagged, or already stopped
+  EXPECT_TRUE(flagged["cancel_requested"] == true || text(flagged, "state") == "canceled")
+      << res->body;
   const json canceled = poll_job(
       b, id, [](const json& job) { return is_terminal(job); }, 20s, 5ms);
   const double cancel_s = seconds_since(asked);

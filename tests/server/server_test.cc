@@ -10,6 +10,7 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <thread>
 
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/sinks/stdout_sinks.h>
@@ -501,7 +502,8 @@ TEST_F(ServerTest, DeleteCancelsQueuedAndRunningJobsAndRemovesTheirFiles) {
   auto r = client_->Delete(("/v1/jobs/" + running).c_str());
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 202);
-  EXPECT_EQ(body_of(r)["cancel_requested"], true);
+  const json asked = body_of(r);  // still running and flagged, or already stopped
+  EXPECT_TRUE(asked["cancel_requested"] == true || asked["state"] == "canceled") << r->body;
   EXPECT_EQ(wait_finished(*client_, running, 250)["state"], "canceled");
   EXPECT_FALSE(fs::exists(dir_.path() / "jobs" / running));
 
@@ -509,6 +511,28 @@ TEST_F(ServerTest, DeleteCancelsQueuedAndRunningJobsAndRemovesTheirFiles) {
   auto d = client_->Delete(("/v1/jobs/" + running).c_str());
   EXPECT_EQ(d->status, 204);
   expect_problem(client_->Get(("/v1/jobs/" + running).c_str()), 404, "not_found");
+}
+
+// A job that stops the instant it sees the flag often ends before the DELETE handler replies;
+// the status still says what the request did (CI once saw 200 here when it read the state).
+TEST_F(ServerTest, CancelOfARunningJobIs202EvenWhenTheJobEndsBeforeTheReply) {
+  const JobFn stops_at_once = [](const JobInput&, const ProgressFn& progress,
+                                 const std::atomic<bool>& cancel) -> JobOutcome {
+    JobProgress p;
+    p.stage = "texture";
+    progress(p);
+    while (!cancel) std::this_thread::yield();
+    throw Error(ErrorCode::kCanceled, "canceled");
+  };
+  start({}, stops_at_once);
+  for (int i = 0; i < 20; ++i) {
+    const std::string id = submit();
+    ASSERT_TRUE(wait_state(*client_, id, "running"));
+    auto r = client_->Delete(("/v1/jobs/" + id).c_str());
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 202) << "try " << i << ": " << r->body;
+    EXPECT_EQ(wait_finished(*client_, id)["state"], "canceled");
+  }
 }
 
 TEST_F(ServerTest, ListPagesNewestFirstAndFiltersByState) {
