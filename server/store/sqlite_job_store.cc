@@ -150,19 +150,23 @@ std::string state_name(JobState state) {
   return job_state_name(state);
 }
 
+// Opens the database file with `flags`; waits up to 5 s for another connection's lock.
+sqlite3* open_database(const fs::path& file, int flags) {
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(file.c_str(), &db, flags, nullptr) != SQLITE_OK) {
+    const std::string message = db ? sqlite3_errmsg(db) : "out of memory";
+    sqlite3_close(db);
+    throw Error(ErrorCode::kInternal, "job store: cannot open " + file.string() + ": " + message);
+  }
+  sqlite3_busy_timeout(db, 5000);
+  return db;
+}
+
 }  // namespace
 
 SqliteJobStore::SqliteJobStore(const fs::path& data_dir) : data_dir_(data_dir) {
   fs::create_directories(data_dir_ / "jobs");
-  const fs::path db_file = data_dir_ / "jobs.db";
-  if (sqlite3_open_v2(db_file.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr) !=
-      SQLITE_OK) {
-    const std::string message = db_ ? sqlite3_errmsg(db_) : "out of memory";
-    sqlite3_close(db_);
-    throw Error(ErrorCode::kInternal,
-                "job store: cannot open " + db_file.string() + ": " + message);
-  }
-  sqlite3_busy_timeout(db_, 5000);
+  db_ = open_database(data_dir_ / "jobs.db", SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
   // WAL + NORMAL: a committed transaction survives a killed process (not only a clean exit).
   exec(db_, "PRAGMA journal_mode=WAL");
   exec(db_, "PRAGMA synchronous=NORMAL");
@@ -177,7 +181,32 @@ SqliteJobStore::SqliteJobStore(const fs::path& data_dir) : data_dir_(data_dir) {
 }
 
 SqliteJobStore::~SqliteJobStore() {
+  for (sqlite3* reader : idle_readers_) sqlite3_close(reader);
   sqlite3_close(db_);
+}
+
+// Runs fn(connection) on an idle read-only connection, or a new one. A statement on it is its
+// own read transaction, so it sees every write committed before it started.
+template <typename Fn>
+auto SqliteJobStore::with_reader(Fn&& fn) {
+  sqlite3* reader = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(readers_mutex_);
+    if (!idle_readers_.empty()) {
+      reader = idle_readers_.back();
+      idle_readers_.pop_back();
+    }
+  }
+  if (!reader) reader = open_database(data_dir_ / "jobs.db", SQLITE_OPEN_READONLY);
+  struct GiveBack {
+    SqliteJobStore& store;
+    sqlite3* reader;
+    ~GiveBack() {
+      std::lock_guard<std::mutex> lock(store.readers_mutex_);
+      store.idle_readers_.push_back(reader);
+    }
+  } give_back{*this, reader};
+  return fn(reader);
 }
 
 void SqliteJobStore::migrate() {
@@ -258,40 +287,43 @@ InsertOutcome SqliteJobStore::insert(JobRecord& job, const std::vector<InputFile
 }
 
 std::optional<JobRecord> SqliteJobStore::get(const std::string& id) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return query_one(db_, "WHERE id = ?", {id});
+  return with_reader([&](sqlite3* db) { return query_one(db, "WHERE id = ?", {id}); });
 }
 
 std::optional<JobRecord> SqliteJobStore::find_idempotent(const std::string& owner,
                                                          const std::string& key) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return query_one(db_, "WHERE owner = ? AND idempotency_key = ?", {owner, key});
+  return with_reader([&](sqlite3* db) {
+    return query_one(db, "WHERE owner = ? AND idempotency_key = ?", {owner, key});
+  });
 }
 
 std::vector<JobRecord> SqliteJobStore::list(const std::optional<std::string>& owner,
                                             const std::optional<JobState>& state, int limit,
                                             int64_t before) {
-  std::lock_guard<std::mutex> lock(mutex_);
   std::string where = "WHERE seq < ?";
   std::vector<Value> binds = {before > 0 ? before : INT64_MAX};
   if (owner) where += " AND owner = ?", binds.push_back(*owner);
   if (state) where += " AND state = ?", binds.push_back(state_name(*state));
-  return query(db_, where + " ORDER BY seq DESC LIMIT " + std::to_string(limit), binds);
+  return with_reader([&](sqlite3* db) {
+    return query(db, where + " ORDER BY seq DESC LIMIT " + std::to_string(limit), binds);
+  });
 }
 
 std::map<std::string, int64_t> SqliteJobStore::count_by_state() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  Statement st(db_, "SELECT state, COUNT(*) FROM jobs GROUP BY state", {});
-  std::map<std::string, int64_t> out;
-  while (st.step()) out[st.text(0)] = st.integer(1);
-  return out;
+  return with_reader([](sqlite3* db) {
+    Statement st(db, "SELECT state, COUNT(*) FROM jobs GROUP BY state", {});
+    std::map<std::string, int64_t> out;
+    while (st.step()) out[st.text(0)] = st.integer(1);
+    return out;
+  });
 }
 
 int64_t SqliteJobStore::queue_position(const JobRecord& job) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  Statement st(db_, "SELECT COUNT(*) FROM jobs WHERE state = 'queued' AND seq < ?", {job.seq});
-  st.step();
-  return st.integer(0);
+  return with_reader([&](sqlite3* db) {
+    Statement st(db, "SELECT COUNT(*) FROM jobs WHERE state = 'queued' AND seq < ?", {job.seq});
+    st.step();
+    return st.integer(0);
+  });
 }
 
 void SqliteJobStore::check_writable() {

@@ -1,11 +1,13 @@
 #pragma once
 // The embedded store for one machine: job records in SQLite (WAL journal, so every accepted job
 // survives a killed process) and files under <data dir>/jobs/<id>/ (input/, work/, output/).
-// One connection, serialised by a mutex; change notifications stay in the process, which is the
-// only one using the database.
+// Writes go through one connection serialised by a mutex; reads through read-only connections
+// of their own, one per concurrent reader, so API reads wait neither on the writer nor on each
+// other. Change notifications stay in the process, which is the only one using the database.
 
 #include <filesystem>
 #include <mutex>
+#include <vector>
 
 #include "server/store/job_store.h"
 
@@ -54,10 +56,16 @@ class SqliteJobStore final : public JobStore {
   std::filesystem::path job_dir(const std::string& id) const;
   void remove_job_files(const std::string& id);
   void migrate();
+  template <typename Fn>
+  auto with_reader(Fn&& fn);
 
   std::filesystem::path data_dir_;
   std::mutex mutex_;
   sqlite3* db_ = nullptr;
+  // Idle read-only connections. A reader holding the writer's mutex was a lock convoy: with 16
+  // HTTP threads on 2 cores, one preempted reader stalled every request behind it.
+  std::mutex readers_mutex_;
+  std::vector<sqlite3*> idle_readers_;
 };
 
 }  // namespace p3d::server
