@@ -36,7 +36,11 @@ void Server::start() {
         "--workers 0 with the embedded store: jobs are queued but nothing runs them "
         "until a serve with workers opens this data dir");
   }
-  store_ = open_job_store(config_.store, config_.data_dir);
+  // Enough that no thread waits for a connection: the job threads (workers, heartbeat, janitor)
+  // and, serving the API, half the HTTP threads (a request holds one for well under its time).
+  const int connections =
+      config_.workers + 2 + (role_ == Role::kWorker ? 0 : config_.http_threads / 2);
+  store_ = open_job_store(config_.store, config_.data_dir, connections);
   metrics_ = std::make_unique<Metrics>();
   RunnerOptions options;
   options.workers = config_.workers;

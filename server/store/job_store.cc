@@ -47,9 +47,9 @@ bool is_shared_store(const std::string& url) {
 }
 
 std::unique_ptr<JobStore> open_job_store(const std::string& url,
-                                         const std::filesystem::path& data_dir) {
+                                         const std::filesystem::path& data_dir, int connections) {
   if (url.empty() || url == "sqlite") return std::make_unique<SqliteJobStore>(data_dir);
-  if (is_shared_store(url)) return std::make_unique<PostgresJobStore>(url, data_dir);
+  if (is_shared_store(url)) return std::make_unique<PostgresJobStore>(url, data_dir, connections);
   throw Error(ErrorCode::kInvalidArgument,
               "--store: expected sqlite or a postgresql:// URL, got '" + url.substr(0, 40) + "'");
 }

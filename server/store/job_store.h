@@ -173,9 +173,10 @@ class JobStore {
 
 // "" or "sqlite" = SqliteJobStore in `data_dir`; "postgresql://..." or "postgres://..." (a libpq
 // connection URI) = PostgresJobStore, whose workers keep local copies under `data_dir`. Throws
-// p3d::Error(kInvalidArgument) for anything else.
+// p3d::Error(kInvalidArgument) for anything else. `connections`: how many a shared store opens
+// (at once) for the calling threads to share.
 std::unique_ptr<JobStore> open_job_store(const std::string& url,
-                                         const std::filesystem::path& data_dir);
+                                         const std::filesystem::path& data_dir, int connections);
 bool is_shared_store(const std::string& url);  // a store other processes can reach
 
 int64_t unix_ms_now();

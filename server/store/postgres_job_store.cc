@@ -93,6 +93,13 @@ std::string select_jobs(const std::string& where) {
   return std::string("SELECT ") + kColumns + " FROM jobs " + where;
 }
 
+// The statements every poll of a job runs, parsed and planned once per connection instead of
+// each time (PostgreSQL spent about half its CPU on that under the load test).
+void prepare_polled_statements(pqxx::connection& c) {
+  c.prepare("job_by_id", select_jobs("WHERE id = $1"));
+  c.prepare("queue_position", "SELECT COUNT(*) FROM jobs WHERE state = 'queued' AND seq < $1");
+}
+
 // Inserts the file at `path` (or `bytes`) as chunks of kind/name; at least one chunk, so an
 // empty file exists too.
 void put_chunks(pqxx::work& tx, const std::string& id, const std::string& kind,
@@ -124,6 +131,19 @@ class PostgresJobStore::Pool {
  public:
   Pool(std::string url, int size) : url_(std::move(url)), size_(size) {}
 
+  // Opens every connection now: opened on demand under load, each new backend stalled the
+  // requests waiting for it (p99 0.4-0.8 s in an API replica's first seconds of wrk).
+  void open_all() {
+    for (;;) {
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (open_ >= size_) return;
+        ++open_;
+      }
+      release(connect_or_give_back());
+    }
+  }
+
   template <typename Fn>
   auto with(Fn&& fn) {
     std::unique_ptr<pqxx::connection> conn = acquire();
@@ -154,7 +174,9 @@ class PostgresJobStore::Pool {
 
   std::unique_ptr<pqxx::connection> connect() {
     try {
-      return std::make_unique<pqxx::connection>(url_);
+      auto conn = std::make_unique<pqxx::connection>(url_);
+      prepare_polled_statements(*conn);
+      return conn;
     } catch (const std::exception& e) {
       throw Error(ErrorCode::kUnavailable, std::string("job store unreachable: ") + e.what());
     }
@@ -171,6 +193,11 @@ class PostgresJobStore::Pool {
     }
     ++open_;
     lock.unlock();
+    return connect_or_give_back();
+  }
+
+  // connect() for a slot already counted in open_; frees the slot when that fails.
+  std::unique_ptr<pqxx::connection> connect_or_give_back() {
     try {
       return connect();
     } catch (...) {
@@ -204,6 +231,7 @@ PostgresJobStore::PostgresJobStore(const std::string& url, const fs::path& data_
                                    int connections)
     : url_(url), data_dir_(data_dir), pool_(std::make_unique<Pool>(url, connections)) {
   migrate();
+  pool_->open_all();
   listener_ = std::thread([this] { listen_loop(); });
 }
 
@@ -328,7 +356,7 @@ InsertOutcome PostgresJobStore::insert(JobRecord& job, const std::vector<InputFi
 std::optional<JobRecord> PostgresJobStore::get(const std::string& id) {
   return pool_->with([&](pqxx::connection& c) {
     pqxx::nontransaction q(c);
-    return first_record(q.exec_params(select_jobs("WHERE id = $1"), id));
+    return first_record(q.exec_prepared("job_by_id", id));
   });
 }
 
@@ -369,9 +397,7 @@ std::map<std::string, int64_t> PostgresJobStore::count_by_state() {
 int64_t PostgresJobStore::queue_position(const JobRecord& job) {
   return pool_->with([&](pqxx::connection& c) {
     pqxx::nontransaction q(c);
-    return q
-        .exec_params("SELECT COUNT(*) FROM jobs WHERE state = 'queued' AND seq < $1", job.seq)[0][0]
-        .as<int64_t>();
+    return q.exec_prepared("queue_position", job.seq)[0][0].as<int64_t>();
   });
 }
 

@@ -25,7 +25,8 @@ namespace p3d::server {
 class PostgresJobStore final : public JobStore {
  public:
   // `url`: a libpq connection URI. Scratch copies of inputs and work dirs go under
-  // <data_dir>/scratch. Throws p3d::Error(kUnavailable) when the database cannot be reached.
+  // <data_dir>/scratch. Opens `connections` connections at once, for the calling threads to
+  // share. Throws p3d::Error(kUnavailable) when the database cannot be reached.
   PostgresJobStore(const std::string& url, const std::filesystem::path& data_dir,
                    int connections = 8);
   ~PostgresJobStore() override;
