@@ -102,6 +102,22 @@ TEST_F(PostgresStoreTest, SchemaIsCreatedOnceWhenProcessesStartTogether) {
   EXPECT_EQ(open()->schema_version(), 1);  // reopened: nothing applied twice
 }
 
+// Opened on demand under load, each new connection stalled the requests queued behind it.
+TEST_F(PostgresStoreTest, OpensItsConnectionsAtStart) {
+  const auto store = open(5);
+  const auto backends = [&] {
+    const p3d::testing::ProcessResult r = p3d::testing::run_process(
+        "psql '" + url_ +
+        "' -Atc 'SELECT count(*) FROM pg_stat_activity"
+        " WHERE datname = current_database() AND pid <> pg_backend_pid()'");
+    return r.status == 0 ? std::stoi(r.output) : -1;
+  };
+  int seen = 0;
+  EXPECT_TRUE(eventually([&] { return (seen = backends()) == 5 + 1; })) << seen;  // + listener
+  store->get("no-such-job");
+  EXPECT_EQ(backends(), 5 + 1);  // used, not grown
+}
+
 TEST_F(PostgresStoreTest, AdmissionAndIdempotencyHoldAcrossReplicas) {
   auto a = open(), b = open();
   JobRecord first = new_job("job-a", "key-1");
