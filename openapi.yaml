@@ -431,7 +431,7 @@ components:
                     required: [name, href]
                     properties:
                       name: {type: string, enum: [landmarks_content.png, landmarks_style.png, preview.png]}
-                      href: {type: string, description: 'The artifact route with ?v=pictures_written, so a new version has a new URL.'}
+                      href: {type: string, description: 'The artifact route with ?v= the write that last replaced this picture, so only a changed picture has a new URL.'}
         links:
           type: object
           additionalProperties: false

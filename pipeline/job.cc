@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <memory>
+#include <numeric>
 
 #include <spdlog/spdlog.h>
 
@@ -31,10 +32,6 @@ constexpr double kTextureEnd = 0.95;
 // Side of the pictures a client watches a job by: big enough for a page, small enough that
 // encoding one costs a few milliseconds.
 constexpr int kPictureSide = 384;
-
-int gcd(int a, int b) {
-  return b == 0 ? a : gcd(b, a % b);
-}
 
 void check_canceled(const std::atomic<bool>& cancel) {
   if (cancel.load()) throw Error(ErrorCode::kCanceled, "job canceled");
@@ -99,10 +96,10 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   double picture_seconds = 0;
   const auto show = [&](const std::string& name, const cv::Mat& image) {
     writer.png(name, image);
-    if (std::find(live.pictures.begin(), live.pictures.end(), name) == live.pictures.end()) {
-      live.pictures.push_back(name);
-    }
-    ++live.pictures_written;
+    auto shown = std::find_if(live.pictures.begin(), live.pictures.end(),
+                              [&](const LivePicture& p) { return p.name == name; });
+    if (shown == live.pictures.end()) shown = live.pictures.insert(shown, LivePicture{name});
+    shown->version = ++live.pictures_written;
   };
 
   // Geometry: landmarks, translation, deformation, canonical texture.
@@ -153,7 +150,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   };
   texture::TextureSnapshotFn snapshot;
   if (score_every > 0 || extras.preview_every > 0) {
-    tex_options.snapshot_every = gcd(score_every, extras.preview_every);
+    tex_options.snapshot_every = std::gcd(score_every, extras.preview_every);
     snapshot = [&](int iteration, const cv::Mat& texture) {
       if (due(score_every, iteration)) {
         const auto t0 = std::chrono::steady_clock::now();

@@ -163,9 +163,13 @@ json job_params_to_json(const JobParams& p) {
 }
 
 json job_progress_to_json(const JobProgress& p) {
-  return {{"stage", p.stage},       {"step", p.step},
-          {"steps", p.steps},       {"fraction", p.fraction},
-          {"pictures", p.pictures}, {"pictures_written", p.pictures_written}};
+  json pictures = json::array();
+  for (const LivePicture& picture : p.pictures) {
+    pictures.push_back({{"name", picture.name}, {"version", picture.version}});
+  }
+  return {{"stage", p.stage},     {"step", p.step},
+          {"steps", p.steps},     {"fraction", p.fraction},
+          {"pictures", pictures}, {"pictures_written", p.pictures_written}};
 }
 
 JobProgress job_progress_from_json(const json& j) {
@@ -174,7 +178,11 @@ JobProgress job_progress_from_json(const json& j) {
   p.step = j.value("step", 0);
   p.steps = j.value("steps", 0);
   p.fraction = j.value("fraction", 0.0);
-  p.pictures = j.value("pictures", std::vector<std::string>{});
+  for (const json& picture : j.value("pictures", json::array())) {
+    if (picture.is_object()) {
+      p.pictures.push_back({picture.value("name", ""), picture.value("version", 0)});
+    }
+  }
   p.pictures_written = j.value("pictures_written", 0);
   return p;
 }

@@ -53,6 +53,12 @@ JobParams parse_job_params(const nlohmann::json& json);
 nlohmann::json job_params_to_json(const JobParams& params);
 
 // Progress of a running job, reported by the pipeline as it goes.
+// A picture a running job shows, and which write of the job's pictures last replaced it.
+struct LivePicture {
+  std::string name;
+  int version = 0;  // JobProgress::pictures_written just after its last write
+};
+
 struct JobProgress {
   std::string stage;      // "geometry", "texture", "export"
   int step = 0;           // iteration within the stage
@@ -61,8 +67,9 @@ struct JobProgress {
   // Pictures written so far into the job's output folder for a client to watch the job by
   // (is_live_picture_name in job_resource.h): the landmark overlays once geometry is done, then
   // preview.png, replaced by rename every few texture iterations. `pictures_written` counts
-  // every write, so a client knows when a picture it has is stale.
-  std::vector<std::string> pictures;
+  // every write; each picture's version says which write last replaced it, so a client
+  // fetches just the pictures that changed.
+  std::vector<LivePicture> pictures;
   int pictures_written = 0;
 };
 using ProgressFn = std::function<void(const JobProgress&)>;

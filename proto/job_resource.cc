@@ -66,8 +66,12 @@ std::string artifact_media_type(const std::string& name) {
   return "application/octet-stream";
 }
 
+std::string sha256_etag(const std::string& sha256_hex) {
+  return "\"" + sha256_hex.substr(0, 32) + "\"";
+}
+
 std::string artifact_etag(const ArtifactInfo& artifact) {
-  return "\"" + artifact.sha256.substr(0, 32) + "\"";
+  return sha256_etag(artifact.sha256);
 }
 
 std::string rfc3339_utc(int64_t unix_ms) {
@@ -112,13 +116,13 @@ json job_to_json(const JobView& job) {
   j["artifacts"] = artifacts;
   j["live"] = nullptr;
   if (job.live) {
-    // The query string only changes the URL when the picture changes, so a browser's cache
-    // never shows an old version under a new count.
+    // The query string changes the URL exactly when the picture changes, so a browser's cache
+    // never shows an old version and fetches an unchanged one once.
     json pictures = json::array();
-    for (const std::string& name : job.live->pictures) {
-      pictures.push_back({{"name", name},
-                          {"href", self + "/artifacts/" + name +
-                                       "?v=" + std::to_string(job.live->pictures_written)}});
+    for (const LivePicture& picture : job.live->pictures) {
+      pictures.push_back({{"name", picture.name},
+                          {"href", self + "/artifacts/" + picture.name +
+                                       "?v=" + std::to_string(picture.version)}});
     }
     j["live"] = {{"step", job.live->step},
                  {"steps", job.live->steps},

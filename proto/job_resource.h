@@ -38,7 +38,9 @@ bool is_artifact_name(const std::string& name);
 // overlays of both images and the frontal preview of the texture. They are artifacts too.
 bool is_live_picture_name(const std::string& name);
 std::string artifact_media_type(const std::string& name);
-std::string artifact_etag(const ArtifactInfo& artifact);  // quoted strong ETag
+// A quoted strong ETag made from a sha256 in hex (its first 128 bits).
+std::string sha256_etag(const std::string& sha256_hex);
+std::string artifact_etag(const ArtifactInfo& artifact);  // sha256_etag of its sha256
 
 struct JobView {
   std::string id;

@@ -232,7 +232,7 @@ bool send_live_picture(ApiContext& ctx, const Request& req, Response& res) {
   const std::string id = req.matches[1], name = req.matches[2];
   std::optional<std::string> bytes = ctx.runner.live_picture(id, owner_of(ctx, req), name);
   if (!bytes) return false;  // not running (any more): the picture may be an artifact
-  const std::string etag = "\"" + core::sha256_hex(*bytes).substr(0, 32) + "\"";
+  const std::string etag = sha256_etag(core::sha256_hex(*bytes));
   res.set_header("ETag", etag);
   res.set_header("Cache-Control", "private, no-cache");
   if (etag_matches(req.get_header_value("If-None-Match"), etag)) {

@@ -44,8 +44,8 @@ std::string make_worker_name() {
 
 // Compute threads yield the CPU to the HTTP threads: a job uses every core for tens of
 // seconds, and at equal priority a status request waits behind it for whole time slices
-// (server/bench/bench_server.sh: p99 12 ms at nice 10, 9.4 ms at nice 19). Not SCHED_IDLE:
-// a starved compute thread holding the store's lock (progress writes) would stall the API.
+// (server/bench/bench_server.sh measures it). Not SCHED_IDLE: a starved compute thread holding
+// the store's writer lock (progress writes) would stall every other write.
 // Linux keeps the nice value per thread and new threads inherit it, so this covers the job's
 // own thread pool, which the worker thread creates on its first parallel region.
 void lower_compute_priority() {
@@ -226,7 +226,8 @@ std::optional<std::string> JobRunner::live_picture(const std::string& id,
   if (!record || (owner && record->owner != *owner) || record->live.is_null()) return std::nullopt;
   const JobProgress live = job_progress_from_json(record->live);
   // Only names the pipeline reported, so the request's name is never joined unchecked.
-  if (std::find(live.pictures.begin(), live.pictures.end(), name) == live.pictures.end()) {
+  if (std::none_of(live.pictures.begin(), live.pictures.end(),
+                   [&](const LivePicture& p) { return p.name == name; })) {
     return std::nullopt;
   }
   std::string bytes;
@@ -345,7 +346,7 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
     work = paths.work_dir;
     const JobInput input{paths.content, paths.style, parse_job_params(job.params), work};
     spdlog::info("job started, attempt {}", job.attempts);
-    const ProgressFn progress = [this, &running, &job, &work](const JobProgress& p) {
+    const ProgressFn progress = [this, &running, &job](const JobProgress& p) {
       // Written when what a client can see changes: stage, shown permille, step or pictures.
       const int permille = int(std::clamp(p.fraction, 0.0, 1.0) * 1000);
       const bool new_stage = p.stage != running->stage;
@@ -354,11 +355,11 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
           p.step == running->step) {
         return;
       }
+      if (new_pictures) publish_pictures(job.id, p.pictures, running->pictures_written);
       running->stage = p.stage;
       running->progress_permille = permille;
       running->step = p.step;
       running->pictures_written = p.pictures_written;
-      if (new_pictures) publish_pictures(job.id, work, p.pictures, *running);
       store_.set_progress(job.id, p.stage, std::clamp(p.fraction, 0.0, 1.0),
                           job_progress_to_json(p));
       if (new_stage) spdlog::info("stage {}", p.stage);
@@ -376,18 +377,13 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
   last_job_seconds_ = int(seconds.count());
 }
 
-void JobRunner::publish_pictures(const std::string& id, const fs::path& work,
-                                 const std::vector<std::string>& pictures, Running& running) {
-  for (const std::string& name : pictures) {
-    if (!is_live_picture_name(name)) continue;
-    std::error_code error;
-    const auto written = fs::last_write_time(work / name, error);
-    if (error) continue;
-    // Only the pictures rewritten since the last report travel to a shared store.
-    auto& seen = running.picture_times[name];
-    if (seen == written) continue;
-    seen = written;
-    store_.publish_live_file(id, name);
+void JobRunner::publish_pictures(const std::string& id, const std::vector<LivePicture>& pictures,
+                                 int published_up_to) {
+  // Only the pictures written since the last report travel to a shared store.
+  for (const LivePicture& picture : pictures) {
+    if (picture.version > published_up_to && is_live_picture_name(picture.name)) {
+      store_.publish_live_file(id, picture.name);
+    }
   }
 }
 

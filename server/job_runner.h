@@ -107,15 +107,15 @@ class JobRunner {
     std::string stage;                 // last stage and progress written to the store
     int progress_permille = -1;
     int step = -1, pictures_written = 0;
-    std::map<std::string, std::filesystem::file_time_type> picture_times;  // published versions
   };
 
   void worker_loop(int index);
   void janitor_loop();
   void heartbeat_loop();
   void run_job(const JobRecord& job, const std::shared_ptr<Running>& running);
-  void publish_pictures(const std::string& id, const std::filesystem::path& work,
-                        const std::vector<std::string>& pictures, Running& running);
+  // Publishes the pictures whose version is above `published_up_to` (JobProgress::pictures).
+  void publish_pictures(const std::string& id, const std::vector<LivePicture>& pictures,
+                        int published_up_to);
   void finish_job(const JobRecord& job, const std::shared_ptr<Running>& running,
                   const std::filesystem::path& work, const JobOutcome* outcome,
                   const std::optional<JobFailure>& failure);

@@ -4,6 +4,7 @@
 
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/sha256.h"
+#include "proto/job_resource.h"
 
 namespace p3d::server {
 namespace fs = std::filesystem;
@@ -69,7 +70,7 @@ WebApp::WebApp(const fs::path& dir) {
     WebFile file;
     file.body = core::read_file_bytes(entry.path(), "web app file");
     file.media_type = web_media_type(path);
-    file.etag = "\"" + core::sha256_hex(file.body).substr(0, 32) + "\"";
+    file.etag = sha256_etag(core::sha256_hex(file.body));
     file.cache_control = cache_control_for(path);
     files_.emplace(path, std::move(file));
   }

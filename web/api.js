@@ -38,7 +38,7 @@ async function problemOf(res) {
   return problem;
 }
 
-export async function request(path, options = {}) {
+async function request(path, options = {}) {
   let res;
   try {
     res = await fetch(path, { ...options, headers: withKey(options.headers) });
@@ -50,12 +50,12 @@ export async function request(path, options = {}) {
   return res;
 }
 
-const json = async (path, options) => (await request(path, options)).json();
-export const fetchJson = (href) => json(href);
+// The JSON body of a GET (or of `options`' request) to the API.
+export const fetchJson = async (path, options) => (await request(path, options)).json();
 
-export const getLimits = () => json('/v1/limits');
-export const getJob = (id) => json(`/v1/jobs/${id}`);
-export const listJobs = (limit = 10) => json(`/v1/jobs?limit=${limit}`);
+export const getLimits = () => fetchJson('/v1/limits');
+export const getJob = (id) => fetchJson(`/v1/jobs/${id}`);
+export const listJobs = (limit = 10) => fetchJson(`/v1/jobs?limit=${limit}`);
 
 // Cancels a queued or running job, deletes a finished one. Returns the job, or null (deleted).
 export async function deleteJob(id) {
@@ -74,7 +74,7 @@ export function submitJob(content, style, params) {
   form.append('style', style, style.name || 'style');
   form.append('params', new Blob([JSON.stringify(params)], { type: 'application/json' }));
   // A retry of this very submission (a flaky network) gets the same job back, not a second one.
-  return json('/v1/jobs', { method: 'POST', body: form, headers: { 'Idempotency-Key': randomKey() } });
+  return fetchJson('/v1/jobs', { method: 'POST', body: form, headers: { 'Idempotency-Key': randomKey() } });
 }
 
 // The file at `href` (an artifact or live picture) as a blob: URL; the caller revokes it.

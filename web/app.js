@@ -5,16 +5,15 @@ import {
   ApiError, TERMINAL, blobUrl, deleteJob, fetchJson, followEvents, getJob, getLimits, listJobs, setApiKey,
   submitJob,
 } from './api.js';
-import { describeProblem, formatBytes, formatMegapixels } from './messages.js';
+import { PART_NAMES, describeProblem, formatBytes, formatMegapixels } from './messages.js';
 
 const $ = (id) => document.getElementById(id);
 const PARTS = ['content', 'style'];
-const LABELS = { content: 'content photo', style: 'style artwork' };
 const STAGES = { geometry: 'finding the faces and shaping the mesh', texture: 'painting the texture', export: 'writing the model and views' };
 
 let limits = null;
 const picked = { content: null, style: null };  // {file, box} per image
-let current = null;  // {id, abort, urls: Map name -> blob URL, pictures_written, samples}
+let current = null;  // {id, abort, urls: Map name -> blob URL, samples}
 
 function problemText(error) {
   return error instanceof ApiError ? describeProblem(error.problem, limits)
@@ -74,7 +73,7 @@ async function sniffType(file) {
 // The checks the server makes, before anything is uploaded; returns a sentence or ''.
 async function checkImage(part, file) {
   const u = limits.upload;
-  const name = LABELS[part];
+  const name = PART_NAMES[part];
   if (file.size > u.max_bytes) {
     return `The ${name} is ${formatBytes(file.size)}; the limit is ${formatBytes(u.max_bytes)}. ` +
       'Save it smaller (fewer pixels or a JPEG) and choose it again.';
@@ -120,7 +119,7 @@ async function pick(part, file) {
   }
   picked[part] = { file, box: null };
   thumb.src = URL.createObjectURL(file);
-  thumb.alt = `Chosen ${LABELS[part]}: ${file.name}`;
+  thumb.alt = `Chosen ${PART_NAMES[part]}: ${file.name}`;
   thumb.hidden = false;
 }
 
@@ -167,7 +166,7 @@ function setUpBoxDrawing(part) {
     const h = Math.abs(p.y - start.y) * scale;
     if (w >= 8 && h >= 8) {
       picked[part].box = [Math.min(start.x, p.x) * scale, Math.min(start.y, p.y) * scale, w, h].map(Math.round);
-      $(`${part}-error`).textContent = `Face marked on the ${LABELS[part]}; it will be used instead of the face detector.`;
+      $(`${part}-error`).textContent = `Face marked on the ${PART_NAMES[part]}; it will be used instead of the face detector.`;
     } else {
       picked[part].box = null;
       clearBox(part);
@@ -223,7 +222,7 @@ async function onSubmit(event) {
   formError.textContent = '';
   const missing = PARTS.filter((part) => !picked[part]);
   if (missing.length) {
-    formError.textContent = `Choose a ${missing.map((p) => LABELS[p]).join(' and a ')} first.`;
+    formError.textContent = `Choose a ${missing.map((p) => PART_NAMES[p]).join(' and a ')} first.`;
     $(`${missing[0]}-file`).focus();
     return;
   }
@@ -299,8 +298,8 @@ async function showPicture(img, href) {
 const LIVE_IMAGES = { 'landmarks_content.png': 'live-content', 'landmarks_style.png': 'live-style', 'preview.png': 'live-preview' };
 
 function showLive(job) {
-  if (!job.live || job.live.pictures_written === current.pictures_written) return;
-  current.pictures_written = job.live.pictures_written;
+  if (!job.live) return;
+  // A picture's href changes exactly when the job rewrites it.
   $('live').hidden = job.live.pictures.length === 0;
   for (const picture of job.live.pictures) {
     const img = $(LIVE_IMAGES[picture.name]);
@@ -332,7 +331,7 @@ function showJob(job) {
 
 async function openJob(id) {
   closeCurrent();
-  current = { id, abort: new AbortController(), urls: new Map(), pictures_written: -1, samples: [] };
+  current = { id, abort: new AbortController(), urls: new Map(), samples: [] };
   const watching = current;
   $('job').hidden = false;
   $('result').hidden = true;
@@ -523,31 +522,43 @@ function historyRow(job) {
   return tr;
 }
 
+// One refresh at a time; one asked for meanwhile (a delete, a cancel, a new job) runs once more
+// after it, so the list never stays as it was before that change.
 let historyBusy = null;
+let historyAgain = false;
 async function refreshHistory() {
-  if (historyBusy) return historyBusy;
+  if (historyBusy) {
+    historyAgain = true;
+    return historyBusy;
+  }
   historyBusy = (async () => {
-    $('history-error').textContent = '';
-    try {
-      const { jobs } = await listJobs(10);
-      for (const url of historyUrls.splice(0)) URL.revokeObjectURL(url);
-      const body = $('history-table').tBodies[0];
-      body.replaceChildren(...jobs.map(historyRow));
-      if (!jobs.length) {
-        const tr = document.createElement('tr');
-        const td = document.createElement('td');
-        td.colSpan = 4;
-        td.textContent = 'No jobs yet.';
-        tr.append(td);
-        body.append(tr);
-      }
-    } catch (e) {
-      $('history-error').textContent = problemText(e);
-    } finally {
-      historyBusy = null;
-    }
+    do {
+      historyAgain = false;
+      await loadHistory();
+    } while (historyAgain);
+    historyBusy = null;
   })();
   return historyBusy;
+}
+
+async function loadHistory() {
+  $('history-error').textContent = '';
+  try {
+    const { jobs } = await listJobs();
+    for (const url of historyUrls.splice(0)) URL.revokeObjectURL(url);
+    const body = $('history-table').tBodies[0];
+    body.replaceChildren(...jobs.map(historyRow));
+    if (!jobs.length) {
+      const tr = document.createElement('tr');
+      const td = document.createElement('td');
+      td.colSpan = 4;
+      td.textContent = 'No jobs yet.';
+      tr.append(td);
+      body.append(tr);
+    }
+  } catch (e) {
+    $('history-error').textContent = problemText(e);
+  }
 }
 
 // --- start -----------------------------------------------------------------------------------

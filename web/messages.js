@@ -11,7 +11,7 @@ export function formatMegapixels(pixels) {
   return `${(pixels / 1e6).toFixed(pixels % 1e6 ? 1 : 0)} megapixels`;
 }
 
-const PART_NAMES = { content: 'content photo', style: 'style artwork' };
+export const PART_NAMES = { content: 'content photo', style: 'style artwork' };
 
 // A problem's detail, or a failed job's error message (GET /v1/jobs/{id}: error.message).
 function detailOf(problem) {

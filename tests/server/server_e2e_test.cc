@@ -159,6 +159,11 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   EXPECT_NE(events.find("event: progress"), std::string::npos);
   // The texture's preview is announced while the job runs (at iterations 0 and 8 of 8).
   EXPECT_NE(events.find("/artifacts/preview.png?v="), std::string::npos) << events;
+  // Writes 1 and 2 are the landmark pictures, 3 and 4 the previews: a picture's URL changes only
+  // with its own writes, so a client fetches the landmarks once.
+  EXPECT_NE(events.find("/artifacts/landmarks_content.png?v=1\""), std::string::npos) << events;
+  EXPECT_NE(events.find("/artifacts/preview.png?v=4\""), std::string::npos) << events;
+  EXPECT_EQ(events.find("/artifacts/landmarks_content.png?v=4\""), std::string::npos) << events;
   const auto job = wait_finished(again, id, 3000);
   ASSERT_EQ(job["state"], "succeeded") << job.dump() << "\n" << read_file(log);
   EXPECT_EQ(job["attempts"], 2);
