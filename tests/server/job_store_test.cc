@@ -106,10 +106,11 @@ TEST_F(PostgresStoreTest, SchemaIsCreatedOnceWhenProcessesStartTogether) {
 TEST_F(PostgresStoreTest, OpensItsConnectionsAtStart) {
   const auto store = open(5);
   const auto backends = [&] {
-    const p3d::testing::ProcessResult r = p3d::testing::run_process(
-        "psql '" + url_ +
-        "' -Atc 'SELECT count(*) FROM pg_stat_activity"
-        " WHERE datname = current_database() AND pid <> pg_backend_pid()'");
+    const p3d::testing::ProcessResult r =
+        p3d::testing::run_process("psql '" + url_ +
+                                  "' -Atc 'SELECT count(*) FROM pg_stat_activity"
+                                  " WHERE datname = current_database() AND pid <> pg_backend_pid()"
+                                  " AND backend_type = $$client backend$$'");
     return r.status == 0 ? std::stoi(r.output) : -1;
   };
   int seen = 0;

@@ -610,7 +610,7 @@ TEST_F(ServerTest, HealthReadinessAndMetrics) {
   client_->Get("/nowhere.js");  // outside the API: a (missing) file of the web app
   // A request is counted after its response is sent: poll until the 404 shows up.
   auto res = client_->Get("/metrics");
-  for (int i = 0; i < 100 && res && res->body.find("route=\"web\"") == std::string::npos; ++i) {
+  for (int i = 0; i < 300 && res && res->body.find("route=\"web\"") == std::string::npos; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     res = client_->Get("/metrics");
   }
@@ -624,7 +624,7 @@ TEST_F(ServerTest, HealthReadinessAndMetrics) {
           "portrait3d_http_requests_total{route=\"/v1/jobs\",method=\"POST\",status=\"202\"} 1\n"),
       std::string::npos);
   EXPECT_NE(m.find("route=\"other\",method=\"GET\",status=\"404\""), std::string::npos) << m;
-  EXPECT_NE(m.find("route=\"web\",method=\"GET\",status=\"404\""), std::string::npos);
+  EXPECT_NE(m.find("route=\"web\",method=\"GET\",status=\"404\""), std::string::npos) << m;
 }
 
 TEST_F(ServerTest, FinishedJobsExpireAfterTheRetentionTime) {

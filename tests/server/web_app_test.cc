@@ -10,6 +10,7 @@
 #include "proto/error.h"
 #include "server/server.h"
 #include "server/web_app.h"
+#include "tests/server/fake_job.h"
 #include "tests/server/server_support.h"
 
 namespace p3d::server {
@@ -19,32 +20,29 @@ using nlohmann::json;
 using p3d::testing::body_of;
 using p3d::testing::job_form;
 using p3d::testing::wait_finished;
+using p3d::testing::write_text;
 namespace fs = std::filesystem;
 
-void write_file(const fs::path& path, const std::string& text) {
-  fs::create_directories(path.parent_path());
-  std::ofstream(path, std::ios::binary) << text;
-}
-
-// A job that shows a picture, then waits until the test has looked at it (or is canceled).
+// A job that shows a picture, then waits until the test has looked at it (or is canceled), for
+// at most a minute: a loaded machine may take seconds to get there.
 struct PictureJob {
   std::atomic<bool> looked{false};
   JobOutcome run(const JobInput& input, const ProgressFn& progress,
                  const std::atomic<bool>& cancel) {
-    write_file(input.output_dir / "preview.png", "first preview");
+    write_text(input.output_dir / "preview.png", "first preview");
     JobProgress p;
     p.stage = "texture";
     p.step = 3;
     p.steps = 8;
     p.fraction = 0.5;
-    p.pictures = {"preview.png"};
+    p.pictures = {{"preview.png", 1}};
     p.pictures_written = 1;
     progress(p);
-    for (int i = 0; i < 500 && !looked && !cancel; ++i) {
+    for (int i = 0; i < 6000 && !looked && !cancel; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     if (cancel) throw Error(ErrorCode::kCanceled, "canceled");
-    write_file(input.output_dir / "model.glb", "glTF");
+    write_text(input.output_dir / "model.glb", "glTF");
     JobOutcome outcome;
     outcome.artifacts = {"model.glb", "preview.png"};
     return outcome;
@@ -55,11 +53,11 @@ class WebAppTest : public ::testing::Test {
  protected:
   void SetUp() override {
     web_ = dir_.path() / "web";
-    write_file(web_ / "index.html", "<!doctype html><title>p</title>");
-    write_file(web_ / "app.js", "export const x = 1;");
-    write_file(web_ / "style.css", "body { color: black; }");
-    write_file(web_ / "vendor/model-viewer-4.4.0.min.js", "/* viewer */");
-    write_file(dir_.path() / "secret.txt", "outside the web folder");
+    write_text(web_ / "index.html", "<!doctype html><title>p</title>");
+    write_text(web_ / "app.js", "export const x = 1;");
+    write_text(web_ / "style.css", "body { color: black; }");
+    write_text(web_ / "vendor/model-viewer-4.4.0.min.js", "/* viewer */");
+    write_text(dir_.path() / "secret.txt", "outside the web folder");
   }
 
   void start(const std::function<void(ServerConfig&)>& adjust = {}) {
@@ -79,6 +77,19 @@ class WebAppTest : public ::testing::Test {
     server_->start();
     client_ = std::make_unique<httplib::Client>("127.0.0.1", server_->port());
     client_->set_read_timeout(10);
+  }
+
+  // Lets a job still waiting to be looked at end, so shutting the server down does not wait.
+  void TearDown() override { job_.looked = true; }
+
+  // Polls the job until it reports pictures (`live` set); returns it as last seen.
+  json wait_live(const std::string& id) {
+    json job;
+    for (int i = 0; i < 500 && job["live"].is_null(); ++i) {
+      job = body_of(client_->Get(("/v1/jobs/" + id).c_str()));
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return job;
   }
 
   testing::TempDir dir_;
@@ -146,7 +157,7 @@ TEST_F(WebAppTest, NothingOutsideTheFolderAndUnknownPathsAreProblems) {
     EXPECT_EQ(res->body.find("outside the web folder"), std::string::npos) << path;
   }
   // A file added after start is not served: the table is read once.
-  write_file(web_ / "late.js", "late");
+  write_text(web_ / "late.js", "late");
   EXPECT_EQ(client_->Get("/late.js")->status, 404);
 }
 
@@ -184,11 +195,7 @@ TEST_F(WebAppTest, RunningJobShowsItsPicturesAndTheyStayAsArtifacts) {
   auto posted = client_->Post("/v1/jobs", job_form());
   ASSERT_EQ(posted->status, 202);
   const std::string id = body_of(posted)["id"];
-  json job;
-  for (int i = 0; i < 500 && job["live"].is_null(); ++i) {
-    job = body_of(client_->Get(("/v1/jobs/" + id).c_str()));
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  json job = wait_live(id);
   ASSERT_EQ(job["state"], "running") << job.dump();
   EXPECT_EQ(job["live"]["step"], 3);
   EXPECT_EQ(job["live"]["steps"], 8);
@@ -247,25 +254,21 @@ TEST_F(WebAppTest, EventsHaveIdsAndAReconnectWithLastEventIdSendsOnlyWhatIsNew) 
   start();
   const std::string id = body_of(client_->Post("/v1/jobs", job_form()))["id"];
   const std::string path = "/v1/jobs/" + id + "/events";
-  json job;
-  for (int i = 0; i < 500 && job["live"].is_null(); ++i) {
-    job = body_of(client_->Get(("/v1/jobs/" + id).c_str()));
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  ASSERT_FALSE(wait_live(id)["live"].is_null());
   const std::vector<std::string> first = read_events(server_->port(), path, 1, {}, 5);
   ASSERT_EQ(first.size(), 1u);
   const std::string event_id = field_of(first[0], "id");
-  // The job's version: it grows with every change, the same on every replica.
+  // The job's version: a number that grows with every change of the job.
   EXPECT_FALSE(event_id.empty());
   EXPECT_EQ(event_id.find_first_not_of("0123456789"), std::string::npos) << event_id;
   EXPECT_EQ(json::parse(field_of(first[0], "data"))["live"]["pictures_written"], 1);
 
   // Reconnecting with that id: nothing until the job changes, then its end.
+  const auto before = std::chrono::steady_clock::now();
   std::thread finish([this] {
     std::this_thread::sleep_for(std::chrono::milliseconds(600));
     job_.looked = true;
   });
-  const auto before = std::chrono::steady_clock::now();
   const std::vector<std::string> resumed =
       read_events(server_->port(), path, 1, {{"Last-Event-ID", event_id}}, 10);
   finish.join();
