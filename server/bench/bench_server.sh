@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Load test of the service: GET /v1/jobs/{id} with wrk with no job running and while a real job
 # runs, one keep-alive connection on /healthz (a per-request stall shows there), plus the resident
-# memory of the idle server (models loaded) and its peak while the job runs.
+# memory of the idle server (models loaded) and its peak while the job runs. For each wrk run it
+# also counts the API process's context switches per request (voluntary/involuntary): threads
+# that wait on each other's locks show there.
 # Usage: server/bench/bench_server.sh [DURATION_S] [CONNECTIONS]
 #   env PORTRAIT3D_BUILD_DIR (default ./build), PRESET (default fast),
 #   MODE=single (default: one `serve` with the embedded store) or MODE=replica (a throwaway
@@ -55,12 +57,30 @@ case $mode in
 esac
 idle_rss=$(rss_kib "$compute_pid" VmRSS)
 
-# wrk_figures FILE: "requests/s: R   p50: A   p99: B   errors: E" of a wrk --latency report.
+# switches PID: "VOLUNTARY INVOLUNTARY" context switches of all the process's threads so far.
+switches() {
+  cat /proc/"$1"/task/*/status | awk '/^voluntary_ctxt/ {v += $2} /^nonvoluntary_ctxt/ {n += $2}
+    END {print v, n}'
+}
+# measure OUT URL: wrk (2 threads, $connections connections) on URL into OUT, and the API
+# process's context switches per request into OUT.switches.
+measure() {
+  local v0 n0 v1 n1 requests
+  read -r v0 n0 < <(switches "$server_pid")
+  wrk -t2 -c"$connections" -d"${duration}s" --latency "$2" >"$1"
+  read -r v1 n1 < <(switches "$server_pid")
+  requests=$(awk '/requests in/ {print $1}' "$1")
+  awk -v v=$((v1 - v0)) -v n=$((n1 - n0)) -v r="$requests" \
+    'BEGIN {printf "%.2f/%.2f", v / r, n / r}' >"$1.switches"
+}
+# wrk_figures FILE: "requests/s: R   p50: A   p99: B   errors: E" of a wrk --latency report,
+# then the switches per request when measure() counted them.
 wrk_figures() {
-  local errors
+  local errors switches=
   errors=$(grep -E 'Non-2xx|Socket errors' "$1" | tr -s ' ' | paste -sd';' - || true)
+  [ -f "$1.switches" ] && switches="   switches/request (vol/invol): $(cat "$1.switches")"
   echo "requests/s: $(awk '/Requests\/sec/ {print $2}' "$1")   p50: $(awk '$1 == "50%" {print $2}' "$1")" \
-    "  p99: $(awk '$1 == "99%" {print $2}' "$1")   errors: ${errors:-none}"
+    "  p99: $(awk '$1 == "99%" {print $2}' "$1")   errors: ${errors:-none}$switches"
 }
 wrk -t1 -c1 -d"${duration}s" --latency "$base/healthz" >"$work/healthz.txt"
 
@@ -72,7 +92,7 @@ for _ in $(seq 1 600); do
   [ "$(job_state)" = running ] && break
   sleep 0.1
 done
-wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/jobs/$id" >"$work/wrk.txt"
+measure "$work/wrk.txt" "$base/v1/jobs/$id"
 state=$(job_state)
 peak_rss=$(rss_kib "$compute_pid" VmHWM)
 
@@ -82,7 +102,7 @@ for _ in $(seq 1 600); do
   case $(job_state) in succeeded | failed | canceled) break ;; esac
   sleep 0.1
 done
-wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/jobs/$id" >"$work/wrk-idle.txt"
+measure "$work/wrk-idle.txt" "$base/v1/jobs/$id"
 
 echo "mode $mode; GET /v1/jobs/{id} ($connections connections, ${duration}s each):"
 echo "  while a $preset job runs (job $state at the end): $(wrk_figures "$work/wrk.txt")"

@@ -94,7 +94,7 @@ std::string select_jobs(const std::string& where) {
 }
 
 // The statements every poll of a job runs, parsed and planned once per connection instead of
-// each time (PostgreSQL spent about half its CPU on that under the load test).
+// each time (parsing and planning led PostgreSQL's profile under the load test).
 void prepare_polled_statements(pqxx::connection& c) {
   c.prepare("job_by_id", select_jobs("WHERE id = $1"));
   c.prepare("queue_position", "SELECT COUNT(*) FROM jobs WHERE state = 'queued' AND seq < $1");
@@ -132,7 +132,7 @@ class PostgresJobStore::Pool {
   Pool(std::string url, int size) : url_(std::move(url)), size_(size) {}
 
   // Opens every connection now: opened on demand under load, each new backend stalled the
-  // requests waiting for it (p99 0.4-0.8 s in an API replica's first seconds of wrk).
+  // requests waiting for it (an API replica's first seconds of traffic).
   void open_all() {
     for (;;) {
       {
