@@ -162,15 +162,14 @@ class Cluster {
   Cluster() : store_(p3d::testing::fresh_postgres_database()) {}
 
   // An API replica: no workers, a port chosen by the system, room for a burst of submissions.
-  ServiceProcess& add_api(const std::string& name) {
+  void add_api(const std::string& name) {
     apis_.push_back(
         start(name, {"serve", "--workers", "0", "--store", store_, "--port", "0", "--data-dir",
                      (dir_.path() / name).string(), "--queue-size", "64"}));
-    return *apis_.back();
   }
 
   // A worker process: one job at a time on one compute thread, a 3 s lease.
-  ServiceProcess& add_worker(const std::string& name, const std::vector<std::string>& extra = {}) {
+  void add_worker(const std::string& name, const std::vector<std::string>& extra = {}) {
     const std::string data_dir = (dir_.path() / name).string();
     std::vector<std::string> args{
         "--threads", "1",          "worker",           "--store", store_,
@@ -178,7 +177,6 @@ class Cluster {
         "0",         "--data-dir", data_dir,           "--lease", "3s"};
     args.insert(args.end(), extra.begin(), extra.end());
     workers_.push_back(start(name, args));
-    return *workers_.back();
   }
 
   // The layout of the fault tests: one API replica and two workers (`worker_extra` for both).
@@ -249,17 +247,10 @@ class Cluster {
   std::vector<std::unique_ptr<ServiceProcess>> apis_, workers_;
 };
 
-const std::string& photo(const std::string& name) {
-  static std::map<std::string, std::string> cache;
-  auto& bytes = cache[name];
-  if (bytes.empty()) bytes = read_file(kPhotos / name);
-  return bytes;
-}
-
 // Submits a job of the two test photos (their roles swapped when `swap`); its id, "" on failure.
 std::string submit(httplib::Client& client, const std::string& params, bool swap = false) {
-  const std::string& a = photo("grace_hopper.jpg");
-  const std::string& b = photo("astronaut.png");
+  const std::string a = read_file(kPhotos / "grace_hopper.jpg");
+  const std::string b = read_file(kPhotos / "astronaut.png");
   auto res = client.Post("/v1/jobs", swap ? job_form(params, b, a) : job_form(params, a, b));
   EXPECT_TRUE(res) << (res ? "" : httplib::to_string(res.error()));
   if (!res) return "";
@@ -271,34 +262,54 @@ bool have_photos() {
   return fs::exists(kPhotos / "grace_hopper.jpg") && fs::exists(kPhotos / "astronaut.png");
 }
 
-#define REQUIRE_PHOTOS() \
-  if (!have_photos()) GTEST_SKIP() << "run deploy/install_test_data.sh"
+// Every case needs the test photos, and reports its time from its start.
+class ClusterTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!have_photos()) GTEST_SKIP() << "run deploy/install_test_data.sh";
+  }
+  const Clock::time_point test_start_ = Clock::now();
+};
 
-// Waits until job `id` is mid-job: running, computing (a stage reported), and its worker known
-// from the logs (*worker, -1 if it never was). Returns the job's last view.
-json wait_computing(Cluster& cluster, httplib::Client& api, const std::string& id, int* worker) {
+// Waits until job `id` is mid-job: running, computing (a stage reported; `stage` when given),
+// and its worker known from the logs (*worker, -1 if it never was). Returns the job's last view.
+json wait_computing(Cluster& cluster, httplib::Client& api, const std::string& id, int* worker,
+                    const std::string& stage = "") {
   *worker = -1;
   return poll_job(
       api, id,
       [&](const json& job) {
         if (is_terminal(job)) return true;
         if (text(job, "state") != "running" || text(job, "stage").empty()) return false;
+        if (!stage.empty() && text(job, "stage") != stage) return false;
         return (*worker = cluster.holder(id, 1)) >= 0;
       },
       120s);
 }
 
-TEST(ClusterTest, ThirtyJobsOverTwoReplicasAndThreeWorkersRunOnceAndServeEverywhere) {
-  REQUIRE_PHOTOS();
-  const auto test_start = Clock::now();
+// Submits a small job on `api` and waits until it computes on a known worker: its id, that
+// worker and the job's view then, or a failure with the logs.
+::testing::AssertionResult submit_and_wait_computing(Cluster& cluster, httplib::Client& api,
+                                                     const std::string& params, std::string* id,
+                                                     int* worker, json* running) {
+  *id = submit(api, params);
+  if (id->empty()) return ::testing::AssertionFailure() << "the submission failed";
+  *running = wait_computing(cluster, api, *id, worker);
+  if (*worker < 0) {
+    return ::testing::AssertionFailure() << running->dump() << "\n" << cluster.all_logs();
+  }
+  return ::testing::AssertionSuccess();
+}
+
+TEST_F(ClusterTest, ThirtyJobsOverTwoReplicasAndThreeWorkersRunOnceAndServeEverywhere) {
   Cluster cluster;
   cluster.add_api("api-a");
   cluster.add_api("api-b");
   for (int i = 0; i < 3; ++i) cluster.add_worker("worker-" + std::to_string(i));
   ASSERT_TRUE(cluster.all_listening());
-  const double startup_s = seconds_since(test_start);
-  httplib::Client a("127.0.0.1", cluster.api(0).port()), b("127.0.0.1", cluster.api(1).port());
-  for (httplib::Client* c : {&a, &b}) c->set_read_timeout(60);
+  const double startup_s = seconds_since(test_start_);
+  const auto client_a = cluster.client(0), client_b = cluster.client(1);
+  httplib::Client &a = *client_a, &b = *client_b;
 
   // Each worker's own health routes, on its health port.
   for (size_t w = 0; w < cluster.workers(); ++w) {
@@ -349,17 +360,14 @@ TEST(ClusterTest, ThirtyJobsOverTwoReplicasAndThreeWorkersRunOnceAndServeEverywh
     EXPECT_EQ(listed, submitted) << list.dump();
   }
   // Each job started and succeeded exactly once across the three workers; each worker took some.
-  std::vector<std::string> worker_logs;
   const auto all_worker_logs = [&] {
-    worker_logs.clear();
     std::string all;
-    for (size_t w = 0; w < cluster.workers(); ++w) {
-      worker_logs.push_back(cluster.worker(w).log());
-      all += worker_logs.back();
-    }
+    for (size_t w = 0; w < cluster.workers(); ++w) all += cluster.worker(w).log();
     return all;
   };
   for (const std::string& id : ids) await_job_lines(all_worker_logs, id, "job succeeded");
+  std::vector<std::string> worker_logs;
+  for (size_t w = 0; w < cluster.workers(); ++w) worker_logs.push_back(cluster.worker(w).log());
   std::vector<int> per_worker(cluster.workers(), 0);
   for (const std::string& id : ids) {
     int started = 0, succeeded = 0;
@@ -430,23 +438,20 @@ TEST(ClusterTest, ThirtyJobsOverTwoReplicasAndThreeWorkersRunOnceAndServeEverywh
       "downloads (%.1f MiB) from both replicas in %.1f s; test %.1f s\n",
       startup_s, submit_s, run_s, per_worker[0], per_worker[1], per_worker[2],
       static_cast<long long>(downloads), double(downloaded_bytes) / (1 << 20), download_s,
-      seconds_since(test_start));
+      seconds_since(test_start_));
 }
 
-TEST(ClusterTest, WorkerKilledMidJobIsReplacedByAnotherWorker) {
-  REQUIRE_PHOTOS();
-  const auto test_start = Clock::now();
+TEST_F(ClusterTest, WorkerKilledMidJobIsReplacedByAnotherWorker) {
   Cluster cluster;
   cluster.add_api_and_two_workers();
   ASSERT_TRUE(cluster.all_listening());
   const auto client = cluster.client(0);
   httplib::Client& api = *client;
 
-  const std::string id = submit(api, small_params(12, 7));
-  ASSERT_FALSE(id.empty());
+  std::string id;
   int victim = -1;
-  const json running = wait_computing(cluster, api, id, &victim);
-  ASSERT_GE(victim, 0) << running.dump() << "\n" << cluster.all_logs();
+  json running;
+  ASSERT_TRUE(submit_and_wait_computing(cluster, api, small_params(12, 7), &id, &victim, &running));
   ASSERT_EQ(number(running, "attempts"), 1) << running.dump();
   const std::string stage_at_kill = text(running, "stage");
   const int survivor = 1 - victim;
@@ -492,25 +497,23 @@ TEST(ClusterTest, WorkerKilledMidJobIsReplacedByAnotherWorker) {
       "running again on worker %d after %.2f s, succeeded with attempts %d after %.1f s; test "
       "%.1f s\n",
       victim, stage_at_kill.c_str(), requeue_s, survivor, restart_s, int(number(job, "attempts")),
-      finish_s, seconds_since(test_start));
+      finish_s, seconds_since(test_start_));
 }
 
 // A DELETE accepted for a running job whose worker has just died (its lease still holds): when
 // the lease lapses the job ends canceled, instead of going back to the queue and running again.
-TEST(ClusterTest, CancelAcceptedForAJobOfADeadWorkerIsNotRunAgain) {
-  REQUIRE_PHOTOS();
-  const auto test_start = Clock::now();
+TEST_F(ClusterTest, CancelAcceptedForAJobOfADeadWorkerIsNotRunAgain) {
   Cluster cluster;
   cluster.add_api_and_two_workers();
   ASSERT_TRUE(cluster.all_listening());
   const auto client = cluster.client(0);
   httplib::Client& api = *client;
 
-  const std::string id = submit(api, small_params(12, 11));
-  ASSERT_FALSE(id.empty());
+  std::string id;
   int victim = -1;
-  const json running = wait_computing(cluster, api, id, &victim);
-  ASSERT_GE(victim, 0) << running.dump() << "\n" << cluster.all_logs();
+  json running;
+  ASSERT_TRUE(
+      submit_and_wait_computing(cluster, api, small_params(12, 11), &id, &victim, &running));
   const int idle = 1 - victim;
   cluster.worker(victim).kill9();
   const auto killed = Clock::now();
@@ -541,19 +544,17 @@ TEST(ClusterTest, CancelAcceptedForAJobOfADeadWorkerIsNotRunAgain) {
   std::printf(
       "[cluster] DELETE of a job whose worker was just killed: canceled %.2f s after the kill, "
       "when its lease lapsed (attempts %d, not run again); test %.1f s\n",
-      canceled_s, int(number(job, "attempts")), seconds_since(test_start));
+      canceled_s, int(number(job, "attempts")), seconds_since(test_start_));
 }
 
-TEST(ClusterTest, EventStreamResumesOnTheOtherReplicaAfterKill9WithLastEventId) {
-  REQUIRE_PHOTOS();
-  const auto test_start = Clock::now();
+TEST_F(ClusterTest, EventStreamResumesOnTheOtherReplicaAfterKill9WithLastEventId) {
   Cluster cluster;
   cluster.add_api("api-a");
   cluster.add_api("api-b");
   cluster.add_worker("worker");
   ASSERT_TRUE(cluster.all_listening());
-  httplib::Client b("127.0.0.1", cluster.api(1).port());
-  b.set_read_timeout(60);
+  const auto client_b = cluster.client(1);
+  httplib::Client& b = *client_b;
 
   const std::string id = submit(b, small_params(12, 3));
   ASSERT_FALSE(id.empty());
@@ -641,19 +642,18 @@ TEST(ClusterTest, EventStreamResumesOnTheOtherReplicaAfterKill9WithLastEventId) 
       "state succeeded %.1f s after the kill; test %.1f s\n",
       before.size(), static_cast<long long>(last_id), text(before.back().data, "stage").c_str(),
       first_event_s, after.size(), progress_events, static_cast<long long>(after.front().id),
-      static_cast<long long>(after.back().id), seconds_since(killed_at), seconds_since(test_start));
+      static_cast<long long>(after.back().id), seconds_since(killed_at),
+      seconds_since(test_start_));
 }
 
-TEST(ClusterTest, CancelThroughTheOtherReplicaStopsTheJobWithinTwoSeconds) {
-  REQUIRE_PHOTOS();
-  const auto test_start = Clock::now();
+TEST_F(ClusterTest, CancelThroughTheOtherReplicaStopsTheJobWithinTwoSeconds) {
   Cluster cluster;
   cluster.add_api("api-a");
   cluster.add_worker("worker-beside-a");
   cluster.add_api("api-b");
   ASSERT_TRUE(cluster.all_listening());
-  httplib::Client a("127.0.0.1", cluster.api(0).port()), b("127.0.0.1", cluster.api(1).port());
-  for (httplib::Client* c : {&a, &b}) c->set_read_timeout(60);
+  const auto client_a = cluster.client(0), client_b = cluster.client(1);
+  httplib::Client &a = *client_a, &b = *client_b;
 
   // A long job, canceled in its texture iterations (where the pipeline looks at its cancel
   // flag every iteration).
@@ -700,12 +700,10 @@ TEST(ClusterTest, CancelThroughTheOtherReplicaStopsTheJobWithinTwoSeconds) {
       "[cluster] cancel through replica B of a job running on the worker beside A: DELETE "
       "answered in %.3f s, state canceled %.3f s after it was sent (limit 2 s); the next job "
       "succeeded on the same worker in %.1f s; test %.1f s\n",
-      delete_s, cancel_s, next_s, seconds_since(test_start));
+      delete_s, cancel_s, next_s, seconds_since(test_start_));
 }
 
-TEST(ClusterTest, SigtermDrainRequeuesTheJobForAnotherWorkerWithoutCountingTheAttempt) {
-  REQUIRE_PHOTOS();
-  const auto test_start = Clock::now();
+TEST_F(ClusterTest, SigtermDrainRequeuesTheJobForAnotherWorkerWithoutCountingTheAttempt) {
   Cluster cluster;
   cluster.add_api_and_two_workers({"--shutdown-grace", "1s"});
   ASSERT_TRUE(cluster.all_listening());
@@ -716,14 +714,7 @@ TEST(ClusterTest, SigtermDrainRequeuesTheJobForAnotherWorkerWithoutCountingTheAt
   const std::string id = submit(api, small_params(16, 9));
   ASSERT_FALSE(id.empty());
   int draining = -1;
-  const json running = poll_job(
-      api, id,
-      [&](const json& job) {
-        if (is_terminal(job)) return true;
-        if (text(job, "stage") != "texture") return false;
-        return (draining = cluster.holder(id, 1)) >= 0;
-      },
-      120s);
+  const json running = wait_computing(cluster, api, id, &draining, "texture");
   ASSERT_GE(draining, 0) << running.dump() << "\n" << cluster.all_logs();
   ASSERT_EQ(text(running, "state"), "running") << running.dump();
   const int other = 1 - draining;
@@ -758,7 +749,7 @@ TEST(ClusterTest, SigtermDrainRequeuesTheJobForAnotherWorkerWithoutCountingTheAt
       "after %.2f s, the job started again on worker %d %.2f s after the signal and succeeded "
       "with attempts %d after %.1f s; test %.1f s\n",
       draining, describe_wait_status(*status).c_str(), exit_s, other, restart_s,
-      int(number(job, "attempts")), finish_s, seconds_since(test_start));
+      int(number(job, "attempts")), finish_s, seconds_since(test_start_));
 }
 
 }  // namespace
