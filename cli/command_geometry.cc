@@ -136,8 +136,10 @@ int run_geometry_command(Args& args) {
               pipeline::draw_landmarks(style, result.style.landmarks, nullptr));
     render::RenderOptions ro;
     ro.texture_width = ro.texture_height = result.texture.cols;
+    render::Mesh in_photo = result.mesh;  // the result is in the canonical head frame
+    in_photo.vertices = geometry::canonical_to_photo(result, result.mesh.vertices);
     const render::RenderBuffers deformed =
-        render::render(result.mesh, render::photo_camera(content.cols, content.rows), ro);
+        render::render(in_photo, render::photo_camera(content.cols, content.rows), ro);
     write_png(out_dir / "overlay_deformed.png", render::shade(deformed, result.texture, content));
     write_png(out_dir / "views.png", draw_views(result.mesh, result.texture));
   });

@@ -14,6 +14,7 @@
 #include "cli/command.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/face/face_detector.h"
+#include "pipeline/face/head_pose.h"
 #include "proto/error.h"
 
 namespace p3d::cli {
@@ -82,11 +83,15 @@ void draw_overlay(const cv::Mat& bgr, const face::Face& face, const face::Canoni
 nlohmann::json face_json(const face::Face& face) {
   nlohmann::json mesh = nlohmann::json::array();
   for (const auto& p : face.mesh468) mesh.push_back({p[0], p[1], p[2]});
-  return {{"box", {face.box.x, face.box.y, face.box.width, face.box.height}},
-          {"landmarks68", face.landmarks68},
-          {"mesh468", mesh},
-          {"detector", face.detector},
-          {"score", face.score}};
+  nlohmann::json json = {{"box", {face.box.x, face.box.y, face.box.width, face.box.height}},
+                         {"landmarks68", face.landmarks68},
+                         {"mesh468", mesh},
+                         {"detector", face.detector},
+                         {"score", face.score}};
+  // The head pose needs the mesh (--no-mesh on the dlib path has none).
+  if (!face.mesh468.empty())
+    json["pose"] = face::head_pose_json(face::estimate_head_pose(face.mesh468));
+  return json;
 }
 
 int run_landmarks(Args& args) {
@@ -155,7 +160,8 @@ int run_landmarks(Args& args) {
 P3D_COMMAND("landmarks",
             "landmarks IMAGE [--out FILE] [--overlay FILE.png] [--landmarks FILE] "
             "[--box X,Y,W,H] [--method auto|dlib|blazeface] [--no-mesh]",
-            "detect the face: box, 68 landmarks and the 468-point mesh as JSON", run_landmarks);
+            "detect the face: box, 68 landmarks, the 468-point mesh and the head pose as JSON",
+            run_landmarks);
 
 }  // namespace
 }  // namespace p3d::cli

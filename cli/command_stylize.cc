@@ -18,10 +18,11 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 int run_stylize_command(Args& args) {
-  args.parse({"content", "style", "out", "preset", "seed", "style-weight", "content-weight",
-              "scale", "iterations", "view-size", "texture-size", "content-landmarks",
-              "style-landmarks", "feature-net", "score-every", "preview-every", "detail-levels"},
-             {"no-views"});
+  args.parse(
+      {"content", "style", "out", "preset", "seed", "style-weight", "content-weight", "scale",
+       "iterations", "view-size", "texture-size", "content-landmarks", "style-landmarks",
+       "feature-net", "score-every", "preview-every", "detail-levels", "driving"},
+      {"no-views"});
   if (args.help()) return 0;
   args.expect_positionals(0, 0, "flags only (see --help)");
   for (const char* required : {"content", "style", "out"}) {
@@ -34,6 +35,7 @@ int run_stylize_command(Args& args) {
   input.style_image = *args.value("style");
   input.output_dir = *args.value("out");
   input.params = job_params_from_flags(args);
+  if (auto driving = args.value("driving")) input.driving_video = *driving;
   fs::create_directories(input.output_dir);
   pipeline::StylizeExtras extras;
   extras.feature_net = args.value_or("feature-net", "");
@@ -62,8 +64,9 @@ P3D_COMMAND("stylize",
             "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
             "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
             "[--feature-net NAME] [--score-every N] [--preview-every N] [--detail-levels N] "
-            "[--no-views]",
-            "stylize a photo after an artwork: model.glb, texture, views, result.json",
+            "[--no-views] [--driving VIDEO]",
+            "stylize a photo after an artwork: model.glb, texture, views, result.json; with "
+            "--driving, the head animated by the video (reenactment.webm)",
             run_stylize_command);
 
 }  // namespace

@@ -3,8 +3,8 @@
 # libFuzzer with ASan + UBSan, from its committed corpus plus what earlier runs found, then
 # prints executions and coverage per target. Findings go to build-sanitize/fuzz-findings/ and
 # fail the run.
-# Usage: deploy/fuzz.sh [SECONDS] [TARGET...]   (targets: image job_params http_request routes;
-#                                                default all)
+# Usage: deploy/fuzz.sh [SECONDS] [TARGET...]   (targets: image video job_params http_request
+#                                                routes; default all)
 #        deploy/fuzz.sh --coverage [TARGET...]  line coverage of each target's own source files
 #                                                by its corpus (committed + grown), no fuzzing
 set -euo pipefail
@@ -18,13 +18,14 @@ else
 fi
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(image job_params http_request routes)
+[ ${#targets[@]} -gt 0 ] || targets=(image video job_params http_request routes)
 [[ "$seconds" =~ ^[0-9]+$ ]] || die "SECONDS must be a whole number (got $seconds)"
 
 # The code each target is there to exercise (its coverage is reported for these files).
 target_sources() {
   case "$1" in
     image) echo pipeline/core/image_io.cc ;;
+    video) echo pipeline/core/video_io.cc ;;
     job_params) echo proto/job.cc ;;
     http_request) echo server/http_api.cc server/problem.cc ;;
     routes) echo server/http_api.cc ;;

@@ -21,6 +21,10 @@ class ArtifactWriter {
   void bytes(const std::string& name, const std::string& data);
   void png(const std::string& name, const cv::Mat& image);
   void json_file(const std::string& name, const nlohmann::json& value);
+  // For a file another library writes itself (a video encoder): where to write it, then
+  // publish_file() renames it to `name`.
+  std::filesystem::path scratch_path(const std::string& name) const;
+  void publish_file(const std::filesystem::path& scratch, const std::string& name);
 
   // The names written so far, in the order of their first write.
   const std::vector<std::string>& written() const { return written_; }

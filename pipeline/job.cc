@@ -11,9 +11,14 @@
 #include "pipeline/core/assets.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/timing.h"
+#include "pipeline/core/video_io.h"
 #include "pipeline/export/glb_writer.h"
 #include "pipeline/face/face_detector.h"
+#include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/reenactment/driving_track.h"
+#include "pipeline/reenactment/motion.h"
+#include "pipeline/reenactment/reenactment_clip.h"
 #include "pipeline/result_views.h"
 #include "pipeline/scoring/descriptors.h"
 #include "pipeline/texture/texture_stage.h"
@@ -40,6 +45,8 @@ void check_canceled(const std::atomic<bool>& cancel) {
 json face_json(const geometry::FaceFound& face, const cv::Mat& image) {
   return {{"image", {{"width", image.cols}, {"height", image.rows}}},
           {"landmarks", face.landmarks},
+          {"pose", face::head_pose_json(face.pose)},
+          {"frontal_landmarks", face.frontal},
           {"detector", face.detector},
           {"faces_found", face.faces_found}};
 }
@@ -66,6 +73,51 @@ class ResultScorer {
   const render::Mesh& mesh_;
   std::vector<float> identity_, style_;
 };
+
+// Side of the reenactment clip's frames.
+constexpr int kClipHeight = 256;
+
+// A driving video read and its face tracked: first in a job, so that a bad video fails it
+// before the texture stage.
+struct Driving {
+  core::Video video;
+  reenactment::DrivingTrack track;
+};
+
+Driving read_driving(const std::filesystem::path& path, const VideoLimits& limits,
+                     const std::function<void(int, int)>& progress,
+                     const std::atomic<bool>& cancel) {
+  Driving d{core::read_video_file(path, "driving video", limits), {}};
+  d.track = reenactment::track_driving_video(d.video, progress, &cancel);
+  return d;
+}
+
+// The rig animated by a driving video: its morph targets and animations for model.glb, the
+// clip written as reenactment.webm, and the record for result.json.
+json animate(const reenactment::Rig& rig, const cv::Mat& texture, const Driving& driving,
+             ArtifactWriter& writer, exporter::GlbOptions& glb) {
+  const reenactment::Motion motion = reenactment::build_motion(rig, driving.track);
+  glb.targets = motion.targets;
+  glb.animations = reenactment::motion_animations(motion);
+  // The encoder writes a file: a scratch name beside the artifacts, then published whole.
+  const std::filesystem::path scratch = writer.scratch_path("reenactment.webm");
+  const int width = reenactment::write_reenactment_clip(rig, texture, motion, driving.video,
+                                                        scratch, kClipHeight);
+  writer.publish_file(scratch, "reenactment.webm");
+  json record = motion.summary();
+  record["fps"] = driving.video.fps;
+  record["frames"] = driving.track.frames;
+  record["frames_without_face"] =
+      driving.track.frames - static_cast<int>(driving.track.tracked.size());
+  record["redetections"] = driving.track.redetections;
+  record["neutral_frame"] = driving.track.tracked.front().index;
+  record["clip"] = {{"file", "reenactment.webm"},
+                    {"codec", "vp8"},
+                    {"width", width},
+                    {"height", kClipHeight},
+                    {"head", "the right-most height x height square"}};
+  return record;
+}
 
 json scoring_error(const Error& e) {
   spdlog::warn("scoring failed: {}", e.what());
@@ -106,8 +158,18 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   auto start = std::chrono::steady_clock::now();
   const cv::Mat content = core::read_image_file(input.content_image, "content image");
   const cv::Mat style = core::read_image_file(input.style_image, "style image");
+  std::optional<Driving> driving;
+  if (!input.driving_video.empty()) {
+    driving = read_driving(
+        input.driving_video, input.driving_limits,
+        [&](int done, int total) { report("tracking", done, total, 0.0); }, cancel);
+    outcome.stage_seconds["tracking"] = seconds_since(start);
+    start = std::chrono::steady_clock::now();
+  }
+  const geometry::GeometryOptions geo_options =
+      geometry::job_geometry_options(params, tex_options.texture_size);
   const geometry::GeometryResult geo = geometry::run_geometry(
-      content, style, geometry::job_geometry_options(params, tex_options.texture_size),
+      content, style, geo_options,
       [&](const geometry::StepTime&, int done, int total) {
         report("geometry", done, total, kGeometryEnd * done / total);
       },
@@ -188,7 +250,18 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   // Export: the model, its texture, rendered views and the records.
   start = std::chrono::steady_clock::now();
   report("export", 0, 1, kTextureEnd);
-  writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, tex.texture));
+  // What animating the result needs, kept so that it can be animated again later.
+  const reenactment::Rig rig{geo.mesh, geo.content_mesh_canonical.vertices, geo.content.pose.scale,
+                             geo_options.subdivisions};
+  writer.json_file("rig.json", reenactment::rig_to_json(rig));
+  exporter::GlbOptions glb;
+  json reenactment_record;
+  if (driving) {
+    const auto t0 = std::chrono::steady_clock::now();
+    reenactment_record = animate(rig, tex.texture, *driving, writer, glb);
+    outcome.stage_seconds["animation"] = seconds_since(t0);
+  }
+  writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, tex.texture, glb));
   writer.png("texture.png", tex.texture);
   json views = json::array();
   if (extras.write_views) {
@@ -227,6 +300,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       {"scores", scores},
       {"pictures", {{"written", live.pictures_written}, {"preview_every", extras.preview_every}}},
   };
+  if (driving) result["reenactment"] = reenactment_record;
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;
   tex_json["detail_levels"] = tex.detail_levels;  // resolved
@@ -246,8 +320,44 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   return outcome;
 }
 
+JobOutcome run_animation(const JobInput& input, const ProgressFn& progress,
+                         const std::atomic<bool>& cancel) {
+  JobOutcome outcome;
+  ArtifactWriter writer(input.output_dir);
+  const auto report = [&](const std::string& stage, int step, int steps, double fraction) {
+    JobProgress p;
+    p.stage = stage, p.step = step, p.steps = steps, p.fraction = fraction;
+    if (progress) progress(p);
+  };
+  auto start = std::chrono::steady_clock::now();
+  if (input.driving_video.empty()) {
+    throw Error(ErrorCode::kInvalidArgument, "driving: an animation needs a driving video");
+  }
+  const reenactment::Rig rig = reenactment::rig_from_json(
+      json::parse(core::read_file_bytes(input.rig, "rig.json"), nullptr, false));
+  const cv::Mat texture = core::read_image_file(input.texture, "texture.png");
+  const Driving driving = read_driving(
+      input.driving_video, input.driving_limits,
+      [&](int done, int total) { report("tracking", done, total, 0.8 * done / total); }, cancel);
+  outcome.stage_seconds["tracking"] = seconds_since(start);
+  check_canceled(cancel);
+  start = std::chrono::steady_clock::now();
+  report("export", 0, 1, 0.8);
+  exporter::GlbOptions glb;
+  const json record = animate(rig, texture, driving, writer, glb);
+  writer.bytes("model.glb", exporter::glb_bytes(rig.mesh, texture, glb));
+  outcome.stage_seconds["animation"] = seconds_since(start);
+  writer.json_file("animation.json", {{"reenactment", record},
+                                      {"stage_seconds", outcome.stage_seconds},
+                                      {"assets", core::asset_sources()}});
+  outcome.artifacts = writer.written();
+  report("export", 1, 1, 1.0);
+  return outcome;
+}
+
 JobOutcome run_job(const JobInput& input, const ProgressFn& progress,
                    const std::atomic<bool>& cancel) {
+  if (!input.rig.empty()) return run_animation(input, progress, cancel);
   return run_stylize(input, StylizeExtras{}, progress, cancel);
 }
 

@@ -32,7 +32,15 @@ struct StylizeExtras {
 JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                        const ProgressFn& progress, const std::atomic<bool>& cancel);
 
-// run_stylize with the defaults: the p3d::JobFn of the service.
+// An animation job: input.rig and input.texture (a finished stylization's rig.json and
+// texture.png) animated by input.driving_video, without the texture stage: model.glb with the
+// motion, reenactment.webm and animation.json in input.output_dir. Throws p3d::Error
+// (kInvalidVideo, kVideoTooLarge, kNoFace, kInvalidArgument for a bad rig, kCanceled).
+JobOutcome run_animation(const JobInput& input, const ProgressFn& progress,
+                         const std::atomic<bool>& cancel);
+
+// The p3d::JobFn of the service: run_animation for an animation job, else run_stylize with the
+// defaults.
 JobOutcome run_job(const JobInput& input, const ProgressFn& progress,
                    const std::atomic<bool>& cancel);
 

@@ -36,6 +36,10 @@ const char* error_code_name(ErrorCode code) {
       return "interrupted";
     case ErrorCode::kBadRequest:
       return "bad_request";
+    case ErrorCode::kInvalidVideo:
+      return "invalid_video";
+    case ErrorCode::kVideoTooLarge:
+      return "video_too_large";
   }
   return "internal";
 }

@@ -25,6 +25,9 @@ enum class ErrorCode {
   kUnavailable,           // shutting down, not ready, or too many event streams
   kInterrupted,           // a job was interrupted by server restarts too often
   kBadRequest,            // the HTTP request itself is malformed (httplib refused it)
+  // Driving videos (reenactment).
+  kInvalidVideo,   // not a video, corrupt, or undecodable
+  kVideoTooLarge,  // too many bytes, frames, seconds or pixels
 };
 
 // Stable snake_case name, e.g. "no_face".

@@ -78,11 +78,25 @@ using ProgressFn = std::function<void(const JobProgress&)>;
 nlohmann::json job_progress_to_json(const JobProgress& progress);
 JobProgress job_progress_from_json(const nlohmann::json& json);
 
+// What a driving video (reenactment) may be: the server's upload limits, and the limits the
+// pipeline decodes under.
+struct VideoLimits {
+  int64_t max_bytes = 64 << 20;      // file size
+  double max_seconds = 30;           // duration
+  int max_frames = 900;              // frames
+  int64_t max_pixels = 1920 * 1088;  // width * height of a frame
+};
+
+// A job stylizes a photo after an artwork, or (an animation job, `rig` set) animates a finished
+// stylization again by another driving video, from its rig.json and texture.png.
 struct JobInput {
   std::filesystem::path content_image;
   std::filesystem::path style_image;
   JobParams params;
-  std::filesystem::path output_dir;  // exists and is empty; artifacts go here
+  std::filesystem::path output_dir;     // exists and is empty; artifacts go here
+  std::filesystem::path driving_video;  // optional (empty = none): animate the result by it
+  VideoLimits driving_limits;
+  std::filesystem::path rig, texture;  // an animation job's finished result
 };
 
 struct JobOutcome {

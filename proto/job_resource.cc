@@ -52,6 +52,7 @@ bool is_live_picture_name(const std::string& name) {
 bool is_artifact_name(const std::string& name) {
   return name == "model.glb" || name == "texture.png" || name == "texture_content.png" ||
          name == "views.png" || name == "result.json" || name == "landmarks.json" ||
+         name == "rig.json" || name == "reenactment.webm" || name == "animation.json" ||
          is_live_picture_name(name) || std::regex_match(name, kViewName);
 }
 
@@ -63,6 +64,7 @@ std::string artifact_media_type(const std::string& name) {
   if (ends_with(".glb")) return "model/gltf-binary";
   if (ends_with(".png")) return "image/png";
   if (ends_with(".json")) return "application/json";
+  if (ends_with(".webm")) return "video/webm";
   return "application/octet-stream";
 }
 

@@ -344,7 +344,11 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
   try {
     const WorkPaths paths = store_.prepare_work(job);
     work = paths.work_dir;
-    const JobInput input{paths.content, paths.style, parse_job_params(job.params), work};
+    JobInput input;
+    input.content_image = paths.content;
+    input.style_image = paths.style;
+    input.params = parse_job_params(job.params);
+    input.output_dir = work;
     spdlog::info("job started, attempt {}", job.attempts);
     const ProgressFn progress = [this, &running, &job](const JobProgress& p) {
       // Written when what a client can see changes: stage, shown permille, step or pictures.

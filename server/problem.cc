@@ -17,6 +17,7 @@ constexpr std::pair<ErrorCode, int> kStatuses[] = {
     {ErrorCode::kPayloadTooLarge, 413}, {ErrorCode::kUnsupportedMediaType, 415},
     {ErrorCode::kQueueFull, 429},       {ErrorCode::kUnavailable, 503},
     {ErrorCode::kInterrupted, 500},     {ErrorCode::kBadRequest, 400},
+    {ErrorCode::kInvalidVideo, 422},    {ErrorCode::kVideoTooLarge, 413},
 };
 
 }  // namespace

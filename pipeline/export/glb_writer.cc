@@ -1,5 +1,6 @@
 #include "pipeline/export/glb_writer.h"
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -55,6 +56,25 @@ std::string glb_bytes(const render::Mesh& mesh, const cv::Mat& texture, const Gl
   }
   if (!(options.face_size_m > 0)) {
     throw Error(ErrorCode::kInvalidArgument, "glb export: face size must be positive");
+  }
+  for (const MorphTarget& t : options.targets) {
+    if (t.displacement.rows() != mesh.vertices.rows() || !t.displacement.allFinite()) {
+      throw Error(ErrorCode::kInvalidArgument,
+                  "glb export: morph target " + t.name + " must be finite, one row a vertex");
+    }
+  }
+  for (const Animation& a : options.animations) {
+    bool ok = !a.times.empty() && a.weights.size() == a.times.size() &&
+              (a.rotations.empty() || a.rotations.size() == a.times.size());
+    for (size_t i = 0; ok && i < a.times.size(); ++i) {
+      ok = std::isfinite(a.times[i]) && (i == 0 || a.times[i] > a.times[i - 1]) &&
+           a.weights[i].size() == options.targets.size();
+    }
+    if (!ok) {
+      throw Error(ErrorCode::kInvalidArgument,
+                  "glb export: animation " + a.name +
+                      " needs increasing times and one weight per target at each");
+    }
   }
   const Eigen::Vector3d lo = mesh.vertices.colwise().minCoeff().transpose();
   const Eigen::Vector3d hi = mesh.vertices.colwise().maxCoeff().transpose();
@@ -143,14 +163,86 @@ std::string glb_bytes(const render::Mesh& mesh, const cv::Mat& texture, const Gl
   model.materials.push_back(material);
   model.extensionsUsed.push_back("KHR_materials_unlit");
 
+  // Morph targets: displacements through the same change of frame, without the translation.
+  tinygltf::Value::Array target_names;
+  for (const MorphTarget& t : options.targets) {
+    std::vector<float> d(3 * n);
+    std::vector<double> dmin(3, 1e300), dmax(3, -1e300);
+    for (size_t i = 0; i < n; ++i) {
+      const float gl[3] = {static_cast<float>(t.displacement(i, 0) * scale),
+                           static_cast<float>(-t.displacement(i, 1) * scale),
+                           static_cast<float>(-t.displacement(i, 2) * scale)};
+      for (int k = 0; k < 3; ++k) {
+        d[3 * i + k] = gl[k];
+        dmin[k] = std::min(dmin[k], static_cast<double>(gl[k]));
+        dmax[k] = std::max(dmax[k], static_cast<double>(gl[k]));
+      }
+    }
+    const int view = add_view(model, d.data(), d.size() * 4, kArrayBuffer);
+    primitive.targets.push_back(
+        {{"POSITION", add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3,
+                                   n, dmin, dmax)}});
+    target_names.emplace_back(t.name);
+  }
+
   tinygltf::Mesh gl_mesh;
   gl_mesh.name = options.name;
   gl_mesh.primitives.push_back(primitive);
+  if (!options.targets.empty()) {
+    gl_mesh.weights.assign(options.targets.size(), 0.0);
+    tinygltf::Value::Object extras;
+    extras["targetNames"] = tinygltf::Value(target_names);
+    gl_mesh.extras = tinygltf::Value(extras);
+  }
   model.meshes.push_back(gl_mesh);
   tinygltf::Node node;
   node.name = options.name;
   node.mesh = 0;
   model.nodes.push_back(node);
+
+  // Animations: one sampler for the weights (every target's weight per keyframe, in order) and
+  // one for the node's rotation, the mesh frame's rotation conjugated by the half turn about x.
+  const auto add_floats = [&](const std::vector<float>& values, int type, size_t count,
+                              std::vector<double> min = {}, std::vector<double> max = {}) {
+    const int view = add_view(model, values.data(), values.size() * 4, 0);
+    return add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_FLOAT, type, count, std::move(min),
+                        std::move(max));
+  };
+  for (const Animation& a : options.animations) {
+    tinygltf::Animation animation;
+    animation.name = a.name;
+    const std::vector<float> times(a.times.begin(), a.times.end());
+    const int input =
+        add_floats(times, TINYGLTF_TYPE_SCALAR, times.size(), {a.times.front()}, {a.times.back()});
+    const auto add_channel = [&](int output, const char* path) {
+      tinygltf::AnimationSampler sampler;
+      sampler.input = input;
+      sampler.output = output;
+      sampler.interpolation = "LINEAR";
+      animation.samplers.push_back(sampler);
+      tinygltf::AnimationChannel channel;
+      channel.sampler = static_cast<int>(animation.samplers.size()) - 1;
+      channel.target_node = 0;
+      channel.target_path = path;
+      animation.channels.push_back(channel);
+    };
+    if (!options.targets.empty()) {
+      std::vector<float> weights;
+      for (const auto& frame : a.weights) weights.insert(weights.end(), frame.begin(), frame.end());
+      add_channel(add_floats(weights, TINYGLTF_TYPE_SCALAR, weights.size()), "weights");
+    }
+    if (!a.rotations.empty()) {
+      const Eigen::Matrix3d flip = Eigen::Vector3d(1, -1, -1).asDiagonal();
+      std::vector<float> quaternions;
+      for (const Eigen::Quaterniond& q : a.rotations) {
+        const Eigen::Quaterniond gl(flip * q.normalized().toRotationMatrix() * flip);
+        for (double c : {gl.x(), gl.y(), gl.z(), gl.w()})
+          quaternions.push_back(static_cast<float>(c));
+      }
+      add_channel(add_floats(quaternions, TINYGLTF_TYPE_VEC4, a.rotations.size()), "rotation");
+    }
+    model.animations.push_back(animation);
+  }
   tinygltf::Scene scene;
   scene.nodes.push_back(0);
   model.scenes.push_back(scene);

@@ -464,10 +464,13 @@ Landmarks68 FaceAnalyzer::refine_landmarks(const cv::Mat& bgr, const Landmarks68
 
 namespace {
 
-// Runs the mesh on `crop`, maps its points to image pixels (z scaled like x and y).
-Mesh468 mesh_in_image(const detail::MeshModels& models, const cv::Mat& bgr, const Crop& crop) {
+// Runs the mesh on `crop`, maps its points to image pixels (z scaled like x and y); the model's
+// face flag goes to `confidence` when given.
+Mesh468 mesh_in_image(const detail::MeshModels& models, const cv::Mat& bgr, const Crop& crop,
+                      double* confidence = nullptr) {
   const cv::Matx23d to_image = crop.to_image();
   const detail::MeshCrop raw = models.facemesh(bgr, to_image);
+  if (confidence) *confidence = raw.confidence;
   const double scale = crop.side / detail::kMeshInput;
   Mesh468 mesh(raw.points.size());
   for (size_t i = 0; i < raw.points.size(); ++i) {
@@ -480,10 +483,11 @@ Mesh468 mesh_in_image(const detail::MeshModels& models, const cv::Mat& bgr, cons
 
 // One refinement: the crop MediaPipe's tracker derives from the previous mesh, levelled by the
 // eye corners, then the mesh again on it.
-Mesh468 refine_mesh(const detail::MeshModels& models, const cv::Mat& bgr, const Mesh468& first) {
+Mesh468 refine_mesh(const detail::MeshModels& models, const cv::Mat& bgr, const Mesh468& first,
+                    double* confidence = nullptr) {
   const std::vector<Point2> xy = xy_of(first);
   const Crop crop = crop_around(xy, xy[kMeshRightEyeOuter], xy[kMeshLeftEyeOuter], kMeshCropScale);
-  return mesh_in_image(models, bgr, crop);
+  return mesh_in_image(models, bgr, crop, confidence);
 }
 
 }  // namespace
@@ -503,6 +507,15 @@ Mesh468 FaceAnalyzer::face_mesh_from_landmarks(const cv::Mat& bgr,
   const std::vector<Point2> points(landmarks.begin(), landmarks.end());
   const Crop crop = crop_around(points, points[36], points[45], kLandmarkCropScale);
   return refine_mesh(*models_->mesh, bgr, mesh_in_image(*models_->mesh, bgr, crop));
+}
+
+Mesh468 FaceAnalyzer::track_mesh(const cv::Mat& bgr, const Mesh468& previous,
+                                 double* confidence) const {
+  check_bgr(bgr, "image");
+  if (previous.size() != 468) {
+    throw Error(ErrorCode::kInvalidArgument, "face tracking needs the previous 468-point mesh");
+  }
+  return refine_mesh(*models_->mesh, bgr, previous, confidence);
 }
 
 Landmarks68 FaceAnalyzer::mesh_to_landmarks68(const Mesh468& mesh) const {

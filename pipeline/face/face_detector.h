@@ -98,6 +98,11 @@ class FaceAnalyzer {
   Mesh468 face_mesh(const cv::Mat& bgr, const FaceBox& box) const;
   // Mesh from 68 known landmarks (the crop is derived from them).
   Mesh468 face_mesh_from_landmarks(const cv::Mat& bgr, const Landmarks68& landmarks) const;
+  // Mesh of the next video frame in one pass, from the crop MediaPipe's tracker derives from
+  // the previous frame's mesh; the model's face flag (0..1, low when the face is lost) goes to
+  // `confidence` when given.
+  Mesh468 track_mesh(const cv::Mat& bgr, const Mesh468& previous,
+                     double* confidence = nullptr) const;
   // 68 iBUG points from the mesh (VTX68, jaw on the silhouette).
   Landmarks68 mesh_to_landmarks68(const Mesh468& mesh) const;
   // 68 points re-predicted by dlib on the image warped so that `start` lands on dlib's mean

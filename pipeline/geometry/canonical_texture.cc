@@ -69,7 +69,8 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
   const render::Vertices normals = render::vertex_normals(mesh);
 
   cv::Mat map_x(size, size, CV_32F, cv::Scalar(-1)), map_y(size, size, CV_32F, cv::Scalar(-1));
-  cv::Mat seen(size, size, CV_8U, cv::Scalar(0)), covered(size, size, CV_8U, cv::Scalar(0));
+  cv::Mat covered(size, size, CV_8U, cv::Scalar(0));
+  cv::Mat facing(size, size, CV_32F, cv::Scalar(0));  // 0 where the photo does not see it
   for (int y = 0; y < size; ++y) {
     for (int x = 0; x < size; ++x) {
       const int f = chart.triangle.at<int>(y, x);
@@ -82,12 +83,13 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
       const Eigen::Vector3d n =
           wa * normals.row(ia) + b[0] * normals.row(ib) + b[1] * normals.row(ic);
       // The photo looks along +z: a surface faces it when its normal points to -z.
-      if (-n.z() < options.min_facing * n.norm()) continue;
+      const double cosine = n.norm() > 0 ? -n.z() / n.norm() : 0.0;
+      if (cosine < options.min_facing) continue;
       const int px = static_cast<int>(std::lround(p.x())),
                 py = static_cast<int>(std::lround(p.y()));
       if (px < 0 || py < 0 || px >= photo.cols || py >= photo.rows) continue;
       if (p.z() > photo_view.depth.at<float>(py, px) + tolerance) continue;
-      seen.at<uint8_t>(y, x) = 1;
+      facing.at<float>(y, x) = static_cast<float>(cosine);
       map_x.at<float>(y, x) = static_cast<float>(p.x());
       map_y.at<float>(y, x) = static_cast<float>(p.y());
     }
@@ -95,6 +97,14 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
   cv::Mat sampled;
   cv::remap(photo, sampled, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
 
+  const auto ramp = [](double t) {  // smoothstep over [0, 1]
+    t = std::clamp(t, 0.0, 1.0);
+    return t * t * (3 - 2 * t);
+  };
+  const double span = std::max(1e-6, options.full_facing - options.min_facing);
+  const auto trust = [&](float cosine) {
+    return cosine > 0 ? ramp((cosine - options.min_facing) / span) : 0.0;
+  };
   CanonicalTexture out;
   out.source = cv::Mat(size, size, CV_8U, cv::Scalar(kTexelFilled));
   cv::Mat colour(size, size, CV_32FC3, cv::Scalar::all(0));
@@ -102,22 +112,27 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
   int n_covered = 0, n_photo = 0, n_mirror = 0;
   for (int y = 0; y < size; ++y) {
     for (int x = 0; x < size; ++x) {
+      if (!covered.at<uint8_t>(y, x)) continue;
+      ++n_covered;
       const int mirror = size - 1 - x;
-      int from_x = -1;
-      if (seen.at<uint8_t>(y, x)) {
-        from_x = x;
-        out.source.at<uint8_t>(y, x) = kTexelPhoto;
-      } else if (covered.at<uint8_t>(y, x) && seen.at<uint8_t>(y, mirror)) {
-        from_x = mirror;
-        out.source.at<uint8_t>(y, x) = kTexelMirrored;
+      const float own = facing.at<float>(y, x), other = facing.at<float>(y, mirror);
+      if (own <= 0 && other <= 0) continue;
+      // The mirror texel counts only where the photo sees it better, fading in over a cosine
+      // margin of 0.2, so a frontal face's two sides do not blur into each other.
+      double w_own = trust(own);
+      const double w_other = (1 - w_own) * trust(other) * ramp((other - own) / 0.2);
+      if (w_own + w_other <= 0) w_own = own > 0 ? 1 : 0;  // grazing on both sides: as seen
+      if (w_own + w_other <= 0) continue;
+      const cv::Vec3b a = sampled.at<cv::Vec3b>(y, x), m = sampled.at<cv::Vec3b>(y, mirror);
+      const double sum = w_own + w_other;
+      for (int k = 0; k < 3; ++k) {
+        colour.at<cv::Vec3f>(y, x)[k] = static_cast<float>((w_own * a[k] + w_other * m[k]) / sum);
       }
-      n_covered += covered.at<uint8_t>(y, x);
-      n_photo += out.source.at<uint8_t>(y, x) == kTexelPhoto;
-      n_mirror += out.source.at<uint8_t>(y, x) == kTexelMirrored;
-      if (from_x < 0) continue;
-      const cv::Vec3b c = sampled.at<cv::Vec3b>(y, from_x);
-      colour.at<cv::Vec3f>(y, x) = cv::Vec3f(c[0], c[1], c[2]);
       weight.at<float>(y, x) = 1.0f;
+      const bool mostly_own = w_own >= w_other;
+      out.source.at<uint8_t>(y, x) = mostly_own ? kTexelPhoto : kTexelMirrored;
+      n_photo += mostly_own;
+      n_mirror += !mostly_own;
     }
   }
   if (n_photo == 0) {

@@ -1,9 +1,11 @@
 #pragma once
-// The canonical texture t_x: the photo projected into the mesh's UV layout. Texels whose
-// surface point the photo sees (visible and front-facing) take its colour; the others take
-// the colour of their mirror texel across the layout's vertical centre line (the face-mesh UV
-// layout is left-right symmetric about u = 0.5) when that one was seen, and the rest is filled
-// by pull-push interpolation, so no texel is left black.
+// The canonical texture t_x: the photo projected into the mesh's UV layout. Each texel blends
+// the photo's colour of its own surface point with that of its mirror texel across the layout's
+// vertical centre line (the face-mesh UV layout is left-right symmetric about u = 0.5), by how
+// squarely the photo sees each: a side the photo sees only at a grazing angle (the far cheek of
+// a turned head, stretched over few pixels) takes the other side's colour where that one faces
+// the photo better, with a smooth weight so no seam shows; a frontal face keeps its own colours.
+// Texels neither side shows are filled by pull-push interpolation, so no texel is left black.
 
 #include <opencv2/core.hpp>
 
@@ -12,8 +14,9 @@
 namespace p3d::geometry {
 
 struct TextureOptions {
-  int size = 1024;          // texture width and height
-  double min_facing = 0.2;  // cosine between normal and view below which the photo is not used
+  int size = 1024;           // texture width and height
+  double min_facing = 0.2;   // cosine between normal and view below which the photo is not used
+  double full_facing = 0.5;  // ... and from which a texel's own colour is used alone
   double depth_tolerance = 0.01;  // of the mesh's size: slack of the visibility test
 };
 
@@ -22,8 +25,8 @@ enum TexelSource : uint8_t { kTexelFilled = 0, kTexelMirrored = 1, kTexelPhoto =
 struct CanonicalTexture {
   cv::Mat texture;               // CV_8UC3 BGR, size x size; row = v * size, column = u * size
   cv::Mat source;                // CV_8U, a TexelSource per texel
-  double photo_fraction = 0;     // of the texels the mesh covers, the share seen in the photo
-  double mirrored_fraction = 0;  // ... and the share filled from the mirror texel
+  double photo_fraction = 0;     // of the texels the mesh covers, the share mostly its own colour
+  double mirrored_fraction = 0;  // ... and the share mostly its mirror texel's
 };
 
 // `mesh` is in the photo's frame (see mesh.h), `photo` 8-bit BGR. Throws

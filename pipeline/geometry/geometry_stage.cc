@@ -7,9 +7,11 @@
 #include <utility>
 
 #include "pipeline/face/face_detector.h"
+#include "pipeline/face/mirror.h"
 #include "pipeline/geometry/canonical_texture.h"
 #include "pipeline/geometry/face_topology.h"
 #include "pipeline/geometry/laplacian_deformer.h"
+#include "pipeline/geometry/pose_refinement.h"
 #include "pipeline/translation/landmark_translator.h"
 #include "proto/error.h"
 
@@ -50,8 +52,41 @@ std::shared_ptr<const translation::LandmarkTranslator> translator(
   return entry;
 }
 
-FaceFound to_found(const face::FaceResult& r) {
-  return {r.face.landmarks68, r.face.detector, r.faces_found};
+// The face's landmarks, its head pose and the frontalised landmarks; the mesh is computed from
+// the landmarks where the detection path gave none.
+FaceFound to_found(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
+                   const face::FaceResult& r, face::Mesh468* mesh_out) {
+  face::Mesh468 mesh = r.face.mesh468;
+  if (mesh.size() != static_cast<size_t>(kFaceMeshPoints)) {
+    mesh = analyzer.face_mesh_from_landmarks(image, r.face.landmarks68);
+  }
+  FaceFound found;
+  found.landmarks = r.face.landmarks68;
+  const PoseRefinement refined = refine_head_pose(analyzer, image, mesh);
+  found.pose = refined.pose;
+  found.mesh_pose = refined.initial;
+  found.pose_rounds = refined.rounds;
+  found.frontal = face::frontalize_landmarks(analyzer, found.landmarks, mesh, found.pose);
+  found.detector = r.face.detector;
+  found.faces_found = r.faces_found;
+  if (mesh_out) *mesh_out = std::move(mesh);
+  return found;
+}
+
+render::Vertices to_vertices(const face::Mesh468& points) {
+  render::Vertices p(kFaceMeshPoints, 3);
+  for (int i = 0; i < kFaceMeshPoints; ++i) p.row(i) << points[i][0], points[i][1], points[i][2];
+  return p;
+}
+
+// rotation^T (v - centre) + centre for every row, or its inverse.
+render::Vertices turn(const render::Vertices& v, const face::HeadPose& pose, bool to_canonical) {
+  const Eigen::Matrix3d r = to_canonical ? pose.rotation.transpose() : pose.rotation;
+  render::Vertices out(v.rows(), 3);
+  for (Eigen::Index i = 0; i < v.rows(); ++i) {
+    out.row(i) = (r * (v.row(i).transpose() - pose.centre) + pose.centre).transpose();
+  }
+  return out;
 }
 
 void check_options(const GeometryOptions& o) {
@@ -101,47 +136,50 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
     fo.with_mesh = true;
     fo.landmarks = options.content_landmarks;
     fo.box = options.content_box;
-    const face::FaceResult r = analyzer->analyze(content, fo);
-    result.content = to_found(r);
-    points468 = r.face.mesh468;
-    if (points468.size() != static_cast<size_t>(kFaceMeshPoints)) {
-      points468 = analyzer->face_mesh_from_landmarks(content, result.content.landmarks);
-    }
+    result.content =
+        to_found(*analyzer, content, face::analyze_with_mirror(*analyzer, content, fo), &points468);
   });
   step("style_face", [&] {
     face::FaceOptions fo;
     fo.label = "style image";
-    fo.with_mesh = false;
+    fo.with_mesh = true;  // its head pose
     fo.landmarks = options.style_landmarks;
     fo.box = options.style_box;
-    result.style = to_found(analyzer->analyze(style, fo));
+    result.style =
+        to_found(*analyzer, style, face::analyze_with_mirror(*analyzer, style, fo), nullptr);
   });
   step("translation", [&] {
+    // Between the frontal sets: the artwork's head turn would otherwise become face shape.
     const auto t = translator(options.translation_model_dir);
     if (options.translation == TranslationMethod::kLinear) {
-      result.translated =
-          t->translate_linear(result.content.landmarks, result.style.landmarks, options.scale);
+      result.translated_frontal =
+          t->translate_linear(result.content.frontal, result.style.frontal, options.scale);
       result.translation = "linear";
     } else {
-      result.translated =
-          t->translate(result.content.landmarks, result.style.landmarks, options.scale);
+      result.translated_frontal =
+          t->translate(result.content.frontal, result.style.frontal, options.scale);
       result.translation = "network";
     }
+    result.translated =
+        face::unfrontalize_displacement(result.content.landmarks, result.content.frontal,
+                                        result.translated_frontal, result.content.pose);
   });
   DenseTopology& dense = dense_topology(options.subdivisions);
   step("mesh", [&] {
-    render::Vertices p(kFaceMeshPoints, 3);
-    for (int i = 0; i < kFaceMeshPoints; ++i) {
-      p.row(i) << points468[i][0], points468[i][1], points468[i][2];
-    }
-    result.content_mesh = dense_face_mesh(dense.subdivision, dense.topology.uv, p);
-    result.landmark_vertices =
-        landmark_vertices(result.content_mesh, dense.topology.vtx68, result.content.landmarks);
+    result.content_mesh =
+        dense_face_mesh(dense.subdivision, dense.topology.uv, to_vertices(points468));
+    // Subdivision is affine, so turning the dense mesh equals subdividing the turned points.
+    result.content_mesh_canonical = result.content_mesh;
+    result.content_mesh_canonical.vertices =
+        turn(result.content_mesh.vertices, result.content.pose, true);
+    result.landmark_vertices = landmark_vertices(result.content_mesh_canonical,
+                                                 dense.topology.vtx68, result.content.frontal);
   });
   step("deformation", [&] {
-    const render::Vertices targets = landmark_targets(result.content_mesh, result.landmark_vertices,
-                                                      result.content.landmarks, result.translated);
-    result.depth_ratio = depth_ratio(result.content.landmarks, result.translated);
+    const render::Vertices targets =
+        landmark_targets(result.content_mesh_canonical, result.landmark_vertices,
+                         result.content.frontal, result.translated_frontal);
+    result.depth_ratio = depth_ratio(result.content.frontal, result.translated_frontal);
     using Clock = std::chrono::steady_clock;
     auto ms_since = [](Clock::time_point t0) {
       return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -151,7 +189,7 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
     auto& deformer = dense.deformers[options.alpha];
     if (!deformer) {
       deformer = std::make_unique<LaplacianDeformer>(
-          dense.subdivision.faces, static_cast<int>(result.content_mesh.vertices.rows()),
+          dense.subdivision.faces, static_cast<int>(result.content_mesh_canonical.vertices.rows()),
           options.alpha,
           std::vector<int>(dense.topology.vtx68.begin(), dense.topology.vtx68.end()));
     }
@@ -161,8 +199,8 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
         std::vector<int>(result.landmark_vertices.begin(), result.landmark_vertices.end()));
     result.deformation_factor_ms = ms_since(t0);
     t0 = Clock::now();
-    result.mesh = result.content_mesh;
-    result.mesh.vertices = deformer->deform(result.content_mesh.vertices, targets);
+    result.mesh = result.content_mesh_canonical;
+    result.mesh.vertices = deformer->deform(result.content_mesh_canonical.vertices, targets);
     result.deformation_solve_ms = ms_since(t0);
     result.landmark_residual_px =
         landmark_residual(result.mesh.vertices, result.landmark_vertices, targets);
@@ -178,10 +216,20 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
   return result;
 }
 
+render::Vertices canonical_to_photo(const GeometryResult& result,
+                                    const render::Vertices& vertices) {
+  return turn(vertices, result.content.pose, false);
+}
+
 nlohmann::json geometry_summary(const GeometryResult& r) {
   auto found = [](const FaceFound& f) {
-    return nlohmann::json{
-        {"landmarks", f.landmarks}, {"detector", f.detector}, {"faces_found", f.faces_found}};
+    return nlohmann::json{{"landmarks", f.landmarks},
+                          {"pose", face::head_pose_json(f.pose)},
+                          {"mesh_pose", face::head_pose_json(f.mesh_pose)},
+                          {"pose_rounds", f.pose_rounds},
+                          {"frontal_landmarks", f.frontal},
+                          {"detector", f.detector},
+                          {"faces_found", f.faces_found}};
   };
   nlohmann::json timings = nlohmann::json::object();
   double total = 0;
@@ -192,7 +240,10 @@ nlohmann::json geometry_summary(const GeometryResult& r) {
   return {
       {"content", found(r.content)},
       {"style", found(r.style)},
-      {"translated", {{"landmarks", r.translated}, {"method", r.translation}}},
+      {"translated",
+       {{"landmarks", r.translated},
+        {"frontal_landmarks", r.translated_frontal},
+        {"method", r.translation}}},
       {"mesh",
        {{"vertices", r.mesh.vertices.rows()},
         {"faces", r.mesh.faces.rows()},

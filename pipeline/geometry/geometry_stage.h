@@ -1,7 +1,8 @@
 #pragma once
-// The geometry stage of a stylization (paper stage 1): landmarks on both images, landmark
-// translation, the dense face mesh of the photo, its Laplacian deformation towards the
-// translated landmarks, and the canonical texture t_x. Images and options in, a
+// The geometry stage of a stylization (paper stage 1): landmarks and head pose on both images,
+// landmark translation between the frontalised faces, the dense face mesh of the photo turned
+// into the canonical head frame, its Laplacian deformation towards the translated landmarks, and
+// the canonical texture t_x. Images and options in, a
 // GeometryResult out; torch-free, called by the CLI, the job runner and the texture stage.
 
 #include <atomic>
@@ -13,6 +14,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/face_deformation.h"
 #include "pipeline/render/mesh.h"
 #include "proto/job.h"
@@ -40,9 +42,13 @@ struct GeometryOptions {
 };
 
 struct FaceFound {
-  Landmarks68 landmarks;  // pixels of its own image
-  std::string detector;   // which path produced them ("supplied" for the caller's)
-  int faces_found = 0;    // the largest face is used
+  Landmarks68 landmarks;     // pixels of its own image
+  face::HeadPose pose;       // of the head (refine_head_pose)
+  face::HeadPose mesh_pose;  // the face mesh's own estimate, before refinement
+  int pose_rounds = 0;
+  Landmarks68 frontal;   // the landmarks with the head's turn taken out (frontalize_landmarks)
+  std::string detector;  // which path produced them ("supplied" for the caller's)
+  int faces_found = 0;   // the largest face is used
 };
 
 struct StepTime {
@@ -51,12 +57,19 @@ struct StepTime {
   double ms = 0;
 };
 
+// Frames: the photo's (mesh.h) and the canonical head frame, the photo's frame turned about the
+// content head's centre so that the head is frontal and upright (content.pose; the face keeps
+// its size and place). Shapes are compared and deformed in the canonical frame, so neither the
+// artwork's turn nor the photo's reaches the result.
 struct GeometryResult {
   FaceFound content, style;
-  Landmarks68 translated;                // l_z, content-image pixels
-  std::string translation;               // "network" or "linear"
-  render::Mesh content_mesh;             // the photo's dense face mesh, photo frame (mesh.h)
-  render::Mesh mesh;                     // the same mesh deformed towards l_z (same faces and UVs)
+  Landmarks68 translated_frontal;       // l_z, canonical frame: translation of the frontal sets
+  Landmarks68 translated;               // l_z turned back into the photo (for overlays)
+  std::string translation;              // "network" or "linear"
+  render::Mesh content_mesh;            // the photo's dense face mesh, photo frame (mesh.h)
+  render::Mesh content_mesh_canonical;  // the same mesh in the canonical frame
+  render::Mesh
+      mesh;  // content_mesh_canonical deformed towards l_z (same faces and UVs): the result
   LandmarkVertices landmark_vertices{};  // vertex of each landmark (jaw on the silhouette)
   double landmark_residual_px = 0;       // largest |projection - target| after the solve
   double depth_ratio = 1;                // landmark depth scale (notes, section 1 item 5)
@@ -85,8 +98,11 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
                             const StepProgressFn& progress = {},
                             const std::atomic<bool>* cancel = nullptr);
 
-// GeometryResult's numbers (not its images or meshes) as JSON: landmarks, detectors,
-// translation, residual, depth ratio, texture fractions, mesh size and timings.
+// Vertices of the canonical frame in the photo's frame (content.pose turned back).
+render::Vertices canonical_to_photo(const GeometryResult& result, const render::Vertices& vertices);
+
+// GeometryResult's numbers (not its images or meshes) as JSON: landmarks, head poses,
+// detectors, translation, residual, depth ratio, texture fractions, mesh size and timings.
 nlohmann::json geometry_summary(const GeometryResult& result);
 
 }  // namespace p3d::geometry

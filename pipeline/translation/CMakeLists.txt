@@ -8,5 +8,5 @@ add_library(p3d_translation
   trainer.cc
 )
 target_link_libraries(p3d_translation
-  PUBLIC p3d_core Eigen3::Eigen nlohmann_json::nlohmann_json
+  PUBLIC p3d_core p3d_face Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE torch)

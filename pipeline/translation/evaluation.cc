@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 
+#include "pipeline/face/mirror.h"
 #include "pipeline/translation/landmark_translator.h"
 #include "pipeline/translation/model_files.h"
 #include "pipeline/translation/statistics.h"
@@ -158,7 +159,7 @@ EvalTable evaluate_translation(const std::vector<EvalModel>& models,
   std::vector<int> half;
   for (size_t i = 0; i < originals; ++i) half.push_back(int(i % 2));
   for (size_t i = 0; i < originals; ++i) {
-    style.push_back(flip_landmarks(style[i]));
+    style.push_back(face::mirror_landmarks(style[i]));
     half.push_back(half[i]);
   }
   if (content.size() < 2 || originals < 4) {
@@ -168,7 +169,7 @@ EvalTable evaluate_translation(const std::vector<EvalModel>& models,
   for (const LandmarkSample& s : art) {
     if (!held.count(s.id)) {
       train_art.push_back(s.points);
-      train_art.push_back(flip_landmarks(s.points));
+      train_art.push_back(face::mirror_landmarks(s.points));
     }
   }
 

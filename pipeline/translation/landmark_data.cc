@@ -60,44 +60,6 @@ bool natural_less(const fs::path& a, const fs::path& b) {
 
 }  // namespace
 
-const std::array<int, kLandmarkCount>& mirror_table() {
-  static const std::array<int, kLandmarkCount> table = [] {
-    std::array<int, kLandmarkCount> t{};
-    for (int i = 0; i < kLandmarkCount; ++i) t[i] = i;
-    auto pair = [&t](int a, int b) {
-      t[a] = b;
-      t[b] = a;
-    };
-    for (int i = 0; i < 8; ++i) pair(i, 16 - i);       // jaw, 8 is the chin
-    for (int i = 0; i < 5; ++i) pair(17 + i, 26 - i);  // brows
-    pair(31, 35);                                      // nostrils; 27-30 and 33 on the axis
-    pair(32, 34);
-    pair(36, 45);  // eyes: outer corner, upper lid, inner corner, lower lid
-    pair(37, 44);
-    pair(38, 43);
-    pair(39, 42);
-    pair(40, 47);
-    pair(41, 46);
-    pair(48, 54);  // outer lip; 51 and 57 on the axis
-    pair(49, 53);
-    pair(50, 52);
-    pair(55, 59);
-    pair(56, 58);
-    pair(60, 64);  // inner lip; 62 and 66 on the axis
-    pair(61, 63);
-    pair(65, 67);
-    return t;
-  }();
-  return table;
-}
-
-Landmarks flip_landmarks(const Landmarks& points) {
-  Landmarks flipped(points.size());
-  const auto& table = mirror_table();
-  for (int i = 0; i < kLandmarkCount; ++i) flipped[table[i]] = {-points[i][0], points[i][1]};
-  return flipped;
-}
-
 std::array<Point2, 3> anchor_points(const Landmarks& points) {
   return {centroid(points, 36, 41), centroid(points, 42, 47), centroid(points, 48, 59)};
 }

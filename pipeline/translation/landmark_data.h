@@ -16,12 +16,6 @@ namespace p3d::translation {
 // Side of the frame the authors' code normalises landmarks over ([-1, 1] <-> [0, 512]).
 constexpr double kFrameSize = 512.0;
 
-// Index of each point's mirror image under a horizontal flip (iBUG 68 order).
-const std::array<int, kLandmarkCount>& mirror_table();
-
-// Horizontal flip: x -> -x and points renumbered with the mirror table.
-Landmarks flip_landmarks(const Landmarks& points);
-
 // The three alignment anchors: image-left eye centre (mean of 36-41), image-right eye
 // centre (42-47) and mouth centre (mean of the outer lip, 48-59).
 std::array<Point2, 3> anchor_points(const Landmarks& points);

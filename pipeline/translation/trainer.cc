@@ -5,6 +5,7 @@
 #include <numeric>
 #include <random>
 
+#include "pipeline/face/mirror.h"
 #include "pipeline/translation/model_files.h"
 #include "pipeline/translation/network.h"
 #include "proto/error.h"
@@ -56,7 +57,7 @@ class Augmenter {
 
   Eigen::VectorXd sample(const Landmarks& frame_points, std::mt19937_64& rng) const {
     Landmarks points =
-        std::bernoulli_distribution(0.5)(rng) ? flip_landmarks(frame_points) : frame_points;
+        std::bernoulli_distribution(0.5)(rng) ? face::mirror_landmarks(frame_points) : frame_points;
     std::uniform_real_distribution<double> jitter(-jitter_, jitter_);
     for (Point2& p : points) {
       p[0] += jitter(rng);
@@ -168,11 +169,11 @@ TrainResult train_translation_model(const TrainData& data, const TrainOptions& o
   std::vector<Eigen::VectorXd> art_rows;
   for (const Landmarks& p : photo_frame) {
     rows.push_back(to_normalised_vector(model.align(p)));
-    rows.push_back(to_normalised_vector(model.align(flip_landmarks(p))));
+    rows.push_back(to_normalised_vector(model.align(face::mirror_landmarks(p))));
   }
   for (const Landmarks& p : art_frame) {
     art_rows.push_back(to_normalised_vector(model.align(p)));
-    art_rows.push_back(to_normalised_vector(model.align(flip_landmarks(p))));
+    art_rows.push_back(to_normalised_vector(model.align(face::mirror_landmarks(p))));
   }
   rows.insert(rows.end(), art_rows.begin(), art_rows.end());
   Eigen::MatrixXd all(rows.size(), 2 * kLandmarkCount);

@@ -29,6 +29,7 @@ function(p3d_add_fuzzer name)
 endfunction()
 
 p3d_add_fuzzer(image p3d_server p3d_core)
+p3d_add_fuzzer(video p3d_core)
 p3d_add_fuzzer(job_params p3d_proto)
 p3d_add_fuzzer(http_request p3d_fuzz_support)
 p3d_add_fuzzer(routes p3d_fuzz_support)

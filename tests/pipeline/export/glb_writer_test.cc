@@ -84,7 +84,64 @@ TEST(GlbWriterTest, RejectsBadInput) {
   EXPECT_THROW(write_glb("/nonexistent-dir/x.glb", mesh, texture()), Error);
 }
 
-// The Khronos validator (tests/node/node_modules/gltf-validator) must report no error.
+// A mesh with two morph targets (one moves the chin down, one widens the face) and an
+// animation of their weights and of the head's rotation, plus a second single-target clip.
+GlbOptions animated_options(const render::Mesh& mesh) {
+  GlbOptions options;
+  render::Vertices down = render::Vertices::Zero(mesh.vertices.rows(), 3);
+  render::Vertices wide = down;
+  for (Eigen::Index i = 0; i < down.rows(); ++i) {
+    down(i, 1) = mesh.vertices(i, 1) > 256 ? 20 : 0;  // pixels, y down
+    wide(i, 0) = 0.1 * (mesh.vertices(i, 0) - 256);
+  }
+  options.targets = {{"mouth_open", down}, {"wide", wide}};
+  Animation clip{"reenactment", {0, 0.04, 0.08}, {{0, 0}, {1, 0}, {0.5, 1}}, {}};
+  for (double yaw : {0.0, 10.0, -10.0}) {
+    clip.rotations.emplace_back(Eigen::AngleAxisd(yaw * M_PI / 180, Eigen::Vector3d::UnitY()));
+  }
+  options.animations = {clip, {"expression:wide", {0, 1}, {{0, 0}, {0, 1}}, {}}};
+  return options;
+}
+
+TEST(GlbWriterTest, MorphTargetsAndAnimationsReadBack) {
+  const render::Mesh mesh = face_mesh();
+  const std::string bytes = glb_bytes(mesh, texture(), animated_options(mesh));
+  tinygltf::Model model;
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
+                                          reinterpret_cast<const unsigned char*>(bytes.data()),
+                                          static_cast<unsigned>(bytes.size())))
+      << err;
+  const tinygltf::Mesh& m = model.meshes.at(0);
+  ASSERT_EQ(m.primitives.at(0).targets.size(), 2u);
+  EXPECT_EQ(m.weights, (std::vector<double>{0, 0}));
+  ASSERT_TRUE(m.extras.Has("targetNames"));
+  EXPECT_EQ(m.extras.Get("targetNames").Get(0).Get<std::string>(), "mouth_open");
+  // The chin target moves vertices down in glTF's frame (y up): scale 0.2 m over the extent.
+  const tinygltf::Accessor& d = model.accessors[m.primitives[0].targets[0].at("POSITION")];
+  EXPECT_LT(d.minValues[1], -1e-3);
+  EXPECT_NEAR(d.maxValues[1], 0.0, 1e-9);
+  ASSERT_EQ(model.animations.size(), 2u);
+  const tinygltf::Animation& a = model.animations[0];
+  EXPECT_EQ(a.name, "reenactment");
+  ASSERT_EQ(a.channels.size(), 2u);
+  EXPECT_EQ(a.channels[0].target_path, "weights");
+  EXPECT_EQ(a.channels[1].target_path, "rotation");
+  EXPECT_EQ(model.accessors[a.samplers[0].output].count, 6u);  // 3 keyframes x 2 targets
+  EXPECT_EQ(model.accessors[a.samplers[1].output].count, 3u);
+  EXPECT_NEAR(model.accessors[a.samplers[0].input].maxValues[0], 0.08, 1e-6);
+  // A target of the wrong size and keyframes out of order are refused.
+  GlbOptions bad = animated_options(mesh);
+  bad.targets[0].displacement.conservativeResize(10, 3);
+  EXPECT_THROW(glb_bytes(mesh, texture(), bad), Error);
+  bad = animated_options(mesh);
+  bad.animations[0].times = {0, 0.08, 0.04};
+  EXPECT_THROW(glb_bytes(mesh, texture(), bad), Error);
+}
+
+// The Khronos validator (tests/node/node_modules/gltf-validator) must report no error, for the
+// plain model and for one with morph targets and animations.
 TEST(GlbWriterTest, KhronosValidatorReportsNoErrors) {
   const std::string node = P3D_NODE;
   const std::filesystem::path script = P3D_SOURCE_DIR "/tests/node/gltf_validate.mjs";
@@ -92,21 +149,24 @@ TEST(GlbWriterTest, KhronosValidatorReportsNoErrors) {
       !std::filesystem::exists(P3D_SOURCE_DIR "/tests/node/node_modules/gltf-validator")) {
     GTEST_SKIP() << "node or gltf-validator not installed";
   }
-  const std::filesystem::path glb = std::filesystem::temp_directory_path() /
-                                    ("p3d_export_test_" + std::to_string(getpid()) + ".glb");
-  write_glb(glb, face_mesh(), texture());
-  const std::string command = "'" + node + "' '" + script.string() + "' '" + glb.string() + "'";
-  FILE* pipe = popen(command.c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
-  std::string report;
-  char chunk[512];
-  while (size_t got = fread(chunk, 1, sizeof chunk, pipe)) report.append(chunk, got);
-  const int status = pclose(pipe);
-  std::filesystem::remove(glb);
-  EXPECT_EQ(status, 0) << report;
-  EXPECT_NE(report.find("\"errors\":0"), std::string::npos) << report;
-  EXPECT_NE(report.find("KHR_materials_unlit"), std::string::npos) << report;
-  std::cout << report;
+  const render::Mesh mesh = face_mesh();
+  for (const GlbOptions& options : {GlbOptions{}, animated_options(mesh)}) {
+    const std::filesystem::path glb = std::filesystem::temp_directory_path() /
+                                      ("p3d_export_test_" + std::to_string(getpid()) + ".glb");
+    write_glb(glb, mesh, texture(), options);
+    const std::string command = "'" + node + "' '" + script.string() + "' '" + glb.string() + "'";
+    FILE* pipe = popen(command.c_str(), "r");
+    ASSERT_NE(pipe, nullptr);
+    std::string report;
+    char chunk[512];
+    while (size_t got = fread(chunk, 1, sizeof chunk, pipe)) report.append(chunk, got);
+    const int status = pclose(pipe);
+    std::filesystem::remove(glb);
+    EXPECT_EQ(status, 0) << report;
+    EXPECT_NE(report.find("\"errors\":0"), std::string::npos) << report;
+    EXPECT_NE(report.find("KHR_materials_unlit"), std::string::npos) << report;
+    std::cout << report;
+  }
 }
 
 }  // namespace

@@ -3,8 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include <opencv2/core.hpp>
+
 #include "pipeline/core/image_io.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/render/camera.h"
+#include "pipeline/render/rasterizer.h"
 #include "proto/error.h"
 
 namespace p3d::geometry {
@@ -49,12 +53,102 @@ TEST(GeometryStageTest, PhotoAndArtworkGiveADeformedTexturedMesh) {
   EXPECT_LT(error / 51 / eyes, 0.1);
   EXPECT_EQ(r.texture.size(), cv::Size(256, 256));
   EXPECT_GT(r.texture_photo_fraction, 0.5);
-  // k = 0 keeps the photo's landmarks and so the mesh.
+  // k = 0 keeps the photo's landmarks and so the mesh (in the canonical frame).
   options.scale = 0;
   const GeometryResult none = run_geometry(content, style, options);
-  EXPECT_LT((none.mesh.vertices - none.content_mesh.vertices).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((none.mesh.vertices - none.content_mesh_canonical.vertices).cwiseAbs().maxCoeff(),
+            1e-6);
+  // The canonical frame is the photo's turned about the head: the same mesh, rigidly moved.
+  EXPECT_LT(
+      (canonical_to_photo(none, none.content_mesh_canonical.vertices) - none.content_mesh.vertices)
+          .cwiseAbs()
+          .maxCoeff(),
+      1e-6);
   options.scale = 3;
   EXPECT_THROW(run_geometry(content, style, options), Error);
+}
+
+cv::Mat test_photo(const char* name) {
+  const std::filesystem::path path =
+      std::filesystem::path(P3D_SOURCE_DIR) / ".deps/test-photos" / name;
+  return std::filesystem::exists(path) ? core::read_image_file(path, name) : cv::Mat();
+}
+
+// The photo-textured mesh of a result seen at a yaw, on white: a face of known turn.
+cv::Mat turned_face(const GeometryResult& r, double yaw) {
+  render::RenderOptions ro;
+  ro.texture_width = r.texture.cols;
+  ro.texture_height = r.texture.rows;
+  ro.cull_back_faces = true;
+  const render::Camera camera =
+      render::orbit_camera(r.content_mesh_canonical, yaw, 0, 400, 400, 0.6);
+  return render::shade(render::render(r.content_mesh_canonical, camera, ro), r.texture,
+                       cv::Scalar::all(255));
+}
+
+double mean_abs_x_offset(const render::Vertices& a, const render::Vertices& b) {
+  return (a.col(0).array() - a.col(0).mean() - (b.col(0).array() - b.col(0).mean())).abs().mean();
+}
+
+TEST(GeometryStageTest, ATurnedPhotoAndATurnedArtworkGiveTheFrontalResult) {
+  const cv::Mat photo = test_photo("grace_hopper.jpg"), art = test_photo("messi5.jpg");
+  if (photo.empty() || art.empty()) GTEST_SKIP() << "test photos not installed";
+  GeometryOptions options;
+  options.texture_size = 256;
+  const GeometryResult frontal = run_geometry(photo, art, options);
+  const cv::Mat turned = turned_face(frontal, 30);
+  const GeometryResult from_turned_photo = run_geometry(turned, art, options);
+  // The pose is measured: the render is the frontal mesh turned by 30 degrees on top of the
+  // photo's own pose.
+  EXPECT_NEAR(from_turned_photo.content.pose.yaw_deg, 30 + frontal.content.pose.yaw_deg, 6);
+  // ... and taken out: the result's shape is the frontal result's, not a turned one. Compare
+  // each vertex's x about the centre, in units of the face width.
+  const auto width = [](const render::Mesh& m) {
+    return m.vertices.col(0).maxCoeff() - m.vertices.col(0).minCoeff();
+  };
+  const double scale = width(frontal.mesh) / width(from_turned_photo.mesh);
+  EXPECT_LT(mean_abs_x_offset(frontal.mesh.vertices, from_turned_photo.mesh.vertices * scale) /
+                width(frontal.mesh),
+            0.03);
+  // A turned artwork changes the translated shape much less than its turn would.
+  const GeometryResult from_turned_art = run_geometry(photo, turned, options);
+  const GeometryResult from_frontal_art = run_geometry(photo, turned_face(frontal, 0), options);
+  EXPECT_NEAR(from_turned_art.style.pose.yaw_deg, from_frontal_art.style.pose.yaw_deg + 30, 6);
+  EXPECT_LT(mean_abs_x_offset(from_turned_art.mesh.vertices, from_frontal_art.mesh.vertices) /
+                width(from_frontal_art.mesh),
+            0.03);
+}
+
+TEST(GeometryStageTest, MirroredInputsGiveAMirroredResult) {
+  const cv::Mat photo = test_photo("grace_hopper.jpg"), art = test_photo("messi5.jpg");
+  if (photo.empty() || art.empty()) GTEST_SKIP() << "test photos not installed";
+  cv::Mat photo_m, art_m;
+  cv::flip(photo, photo_m, 1);
+  cv::flip(art, art_m, 1);
+  GeometryOptions options;
+  options.texture_size = 256;
+  const GeometryResult a = run_geometry(photo, art, options);
+  const GeometryResult b = run_geometry(photo_m, art_m, options);
+  EXPECT_NEAR(a.content.pose.yaw_deg, -b.content.pose.yaw_deg, 2);
+  EXPECT_NEAR(a.style.pose.yaw_deg, -b.style.pose.yaw_deg, 2);
+  EXPECT_NEAR(a.content.pose.roll_deg, -b.content.pose.roll_deg, 2);
+  // Vertex by vertex through the UV layout's mirror (u -> 1 - u), x mirrored about the centre.
+  const Eigen::Index n = a.mesh.vertices.rows();
+  const Eigen::RowVector3d ca = a.mesh.vertices.colwise().mean(),
+                           cb = b.mesh.vertices.colwise().mean();
+  double sum = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    Eigen::Index best = 0;
+    (b.mesh.uv.rowwise() - Eigen::RowVector2d(1 - a.mesh.uv(i, 0), a.mesh.uv(i, 1)))
+        .rowwise()
+        .squaredNorm()
+        .minCoeff(&best);
+    Eigen::RowVector3d q = b.mesh.vertices.row(best) - cb;
+    q.x() = -q.x();
+    sum += (a.mesh.vertices.row(i) - ca - q).squaredNorm();
+  }
+  const double width = a.mesh.vertices.col(0).maxCoeff() - a.mesh.vertices.col(0).minCoeff();
+  EXPECT_LT(std::sqrt(sum / n) / width, 0.01);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <random>
 
+#include "pipeline/face/mirror.h"
 #include "pipeline/translation/model_files.h"
 #include "proto/error.h"
 #include "tests/pipeline/translation/synthetic_faces.h"
@@ -32,7 +33,7 @@ Landmarks random_face(std::mt19937_64& rng) {
 }
 
 TEST(MirrorTable, IsAnInvolutionAndFlippingTwiceIsIdentity) {
-  const auto& table = mirror_table();
+  const auto& table = face::landmark_mirror_table();
   std::vector<int> seen(kLandmarkCount, 0);
   for (int i = 0; i < kLandmarkCount; ++i) {
     EXPECT_EQ(table[table[i]], i) << i;
@@ -45,13 +46,13 @@ TEST(MirrorTable, IsAnInvolutionAndFlippingTwiceIsIdentity) {
   EXPECT_EQ(table[30], 30);
   std::mt19937_64 rng(3);
   const Landmarks face = random_face(rng);
-  const Landmarks twice = flip_landmarks(flip_landmarks(face));
+  const Landmarks twice = face::mirror_landmarks(face::mirror_landmarks(face));
   for (int i = 0; i < kLandmarkCount; ++i) {
     EXPECT_EQ(twice[i][0], face[i][0]);
     EXPECT_EQ(twice[i][1], face[i][1]);
   }
   // A flipped face keeps its left eye on the image left: x order of the eye centres holds.
-  const auto anchors = anchor_points(flip_landmarks(face));
+  const auto anchors = anchor_points(face::mirror_landmarks(face));
   EXPECT_LT(anchors[0][0], anchors[1][0]);
 }
 

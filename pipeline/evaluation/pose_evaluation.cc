@@ -1,0 +1,342 @@
+#include "pipeline/evaluation/pose_evaluation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <optional>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "pipeline/core/image_io.h"
+#include "pipeline/face/face_detector.h"
+#include "pipeline/face/head_pose.h"
+#include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/result_views.h"
+#include "proto/error.h"
+
+namespace p3d::evaluation {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+double distance(const std::array<double, 2>& a, const std::array<double, 2>& b) {
+  return std::hypot(a[0] - b[0], a[1] - b[1]);
+}
+
+struct Case {
+  std::string name;
+  std::string kind;  // "turned_style", "turned_content", "synthetic_content", "synthetic_style"
+  cv::Mat content, style;
+  std::string mirror_of;  // the case this one is the mirror image of, or ""
+};
+
+struct Image {
+  std::string stem;
+  cv::Mat bgr;
+  double yaw = 0, pitch = 0;
+};
+
+// Every readable image of a folder with a face, with its head pose.
+std::vector<Image> posed_images(const fs::path& dir, const face::FaceAnalyzer& analyzer) {
+  std::vector<Image> images;
+  for (const fs::path& file : core::image_files_in(dir)) {
+    try {
+      Image image{file.stem().string(), core::read_image_file(file, file.filename().string())};
+      const face::FaceResult found = analyzer.analyze(image.bgr);
+      const face::HeadPose pose = face::estimate_head_pose(found.face.mesh468);
+      image.yaw = pose.yaw_deg;
+      image.pitch = pose.pitch_deg;
+      images.push_back(std::move(image));
+    } catch (const Error&) {
+      // No face: not a case for the pose measure.
+    }
+  }
+  return images;
+}
+
+const Image& most_frontal(const std::vector<Image>& images) {
+  return *std::min_element(images.begin(), images.end(), [](const Image& a, const Image& b) {
+    return std::abs(a.yaw) + std::abs(a.pitch) < std::abs(b.yaw) + std::abs(b.pitch);
+  });
+}
+
+cv::Mat flipped(const cv::Mat& image) {
+  cv::Mat out;
+  cv::flip(image, out, 1);
+  return out;
+}
+
+// The photo's face as the photo-textured mesh shows it at a yaw, on white, 512 px: an input of
+// known turn.
+cv::Mat turned_render(const geometry::GeometryResult& frontal, double yaw) {
+  return pipeline::render_result_view(frontal.content_mesh_canonical, frontal.texture, "turned",
+                                      yaw, 0, 512)
+      .image;
+}
+
+// For each vertex, the vertex at its mirror position in the UV layout (u -> 1 - u).
+std::vector<int> mirror_vertices(const render::TexCoords& uv) {
+  std::vector<int> mirror(uv.rows());
+  for (Eigen::Index i = 0; i < uv.rows(); ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (Eigen::Index j = 0; j < uv.rows(); ++j) {
+      const double du = 1.0 - uv(i, 0) - uv(j, 0), dv = uv(i, 1) - uv(j, 1);
+      const double d = du * du + dv * dv;
+      if (d < best) best = d, mirror[i] = static_cast<int>(j);
+    }
+  }
+  return mirror;
+}
+
+// RMS distance between mesh a and mesh b mirrored (x -> -x, vertices through `mirror`), both
+// centred, over a's width.
+double mirror_rms(const render::Mesh& a, const render::Mesh& b, const std::vector<int>& mirror) {
+  const Eigen::RowVector3d ca = a.vertices.colwise().mean(), cb = b.vertices.colwise().mean();
+  double sum = 0;
+  for (Eigen::Index i = 0; i < a.vertices.rows(); ++i) {
+    Eigen::RowVector3d q = b.vertices.row(mirror[i]) - cb;
+    q.x() = -q.x();
+    sum += (a.vertices.row(i) - ca - q).squaredNorm();
+  }
+  const double width = a.vertices.col(0).maxCoeff() - a.vertices.col(0).minCoeff();
+  return std::sqrt(sum / a.vertices.rows()) / width;
+}
+
+bool passes(const json& m) {
+  return m.value("found", false) && std::abs(m["yaw_proxy"].get<double>()) <= kYawProxyLimit &&
+         m["jaw_balance"].get<double>() >= kJawBalanceLow &&
+         m["jaw_balance"].get<double>() <= kJawBalanceHigh;
+}
+
+cv::Mat tile(const cv::Mat& image, int side) {
+  cv::Mat out;
+  const double s = double(side) / std::max(image.cols, image.rows);
+  cv::resize(image, out,
+             cv::Size(std::max(1, int(image.cols * s)), std::max(1, int(image.rows * s))), 0, 0,
+             cv::INTER_AREA);
+  cv::Mat square(side, side, CV_8UC3, cv::Scalar::all(255));
+  out.copyTo(square(cv::Rect((side - out.cols) / 2, (side - out.rows) / 2, out.cols, out.rows)));
+  return square;
+}
+
+void label(cv::Mat& image, const std::string& text, int row, const cv::Scalar& colour) {
+  cv::putText(image, text, cv::Point(4, 16 + 16 * row), cv::FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+              cv::LINE_AA);
+}
+
+}  // namespace
+
+double yaw_proxy(const Landmarks68& p) {
+  const double eyes = distance(p[36], p[45]);
+  if (!(eyes > 0)) throw Error(ErrorCode::kInvalidArgument, "yaw proxy: eye corners coincide");
+  return (p[30][0] - 0.5 * (p[36][0] + p[45][0])) / eyes;
+}
+
+double jaw_balance(const Landmarks68& p) {
+  const double left = distance(p[30], p[0]), right = distance(p[30], p[16]);
+  if (!(left + right > 0)) throw Error(ErrorCode::kInvalidArgument, "jaw balance: degenerate");
+  return left / (left + right);
+}
+
+json measure_frontal_render(const cv::Mat& render) {
+  try {
+    const face::FaceResult r = face::FaceAnalyzer::shared()->analyze(render);
+    const face::HeadPose pose = face::estimate_head_pose(r.face.mesh468);
+    return {{"found", true},
+            {"yaw_proxy", yaw_proxy(r.face.landmarks68)},
+            {"jaw_balance", jaw_balance(r.face.landmarks68)},
+            {"pose", face::head_pose_json(pose)},
+            {"landmarks", r.face.landmarks68}};
+  } catch (const Error& e) {
+    return {{"found", false}, {"error", e.what()}};
+  }
+}
+
+json measure_renders(const std::vector<fs::path>& renders) {
+  json out = json::array();
+  for (const fs::path& file : renders) {
+    json m = measure_frontal_render(core::read_image_file(file, file.string()));
+    m["file"] = file.string();
+    m["pass"] = passes(m);
+    m.erase("landmarks");
+    out.push_back(m);
+  }
+  return out;
+}
+
+json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
+  const auto say = [&](const std::string& line) {
+    if (log) log(line);
+  };
+  const auto analyzer = face::FaceAnalyzer::shared();
+  const std::vector<Image> photos =
+      posed_images(options.data_dir / "images" / "content", *analyzer);
+  const std::vector<Image> artworks =
+      posed_images(options.data_dir / "images" / "style", *analyzer);
+  if (photos.empty() || artworks.empty()) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "eval-pose: no photo or no artwork with a face under " + options.data_dir.string());
+  }
+  const Image& photo = most_frontal(photos);
+  const Image& artwork = most_frontal(artworks);
+  say("frontal photo " + photo.stem + ", frontal artwork " + artwork.stem);
+
+  std::vector<Case> cases;
+  const auto add_with_mirror = [&](const std::string& name, const std::string& kind,
+                                   const cv::Mat& content, const cv::Mat& style) {
+    cases.push_back({name, kind, content, style, ""});
+    cases.push_back({name + "-mirror", kind, flipped(content), flipped(style), name});
+  };
+  for (const Image& a : artworks) {
+    if (std::abs(a.yaw) >= options.turned_deg) {
+      add_with_mirror("style-" + a.stem, "turned_style", photo.bgr, a.bgr);
+    }
+  }
+  for (const Image& p : photos) {
+    if (std::abs(p.yaw) >= options.turned_deg) {
+      add_with_mirror("content-" + p.stem, "turned_content", p.bgr, artwork.bgr);
+    }
+  }
+  geometry::GeometryOptions geo_options;
+  geo_options.texture_size = 512;
+  const geometry::GeometryResult frontal =
+      geometry::run_geometry(photo.bgr, artwork.bgr, geo_options);
+  for (double yaw : {-35.0, -20.0, 20.0, 35.0}) {
+    const cv::Mat turned = turned_render(frontal, yaw);
+    char name[32];
+    std::snprintf(name, sizeof name, "yaw%+.0f", yaw);
+    cases.push_back(
+        {std::string("synthetic-content-") + name, "synthetic_content", turned, artwork.bgr, ""});
+    cases.push_back(
+        {std::string("synthetic-style-") + name, "synthetic_style", photo.bgr, turned, ""});
+  }
+
+  std::map<std::string, render::Mesh> meshes;
+  std::vector<int> mirror;
+  json rows = json::array();
+  std::vector<cv::Mat> strips;
+  int passed = 0, measured = 0;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const Case& c = cases[i];
+    json row = {{"case", c.name}, {"kind", c.kind}};
+    if (options.write_inputs) {
+      const fs::path dir = options.out_dir / "cases" / c.name;
+      fs::create_directories(dir);
+      cv::imwrite((dir / "content.png").string(), c.content);
+      cv::imwrite((dir / "style.png").string(), c.style);
+    }
+    try {
+      const geometry::GeometryResult geo = geometry::run_geometry(c.content, c.style, geo_options);
+      row["content_pose"] = face::head_pose_json(geo.content.pose);
+      row["style_pose"] = face::head_pose_json(geo.style.pose);
+      const pipeline::ResultView view =
+          pipeline::render_result_view(geo.mesh, geo.texture, "frontal", 0, 0, options.view_size);
+      json m = measure_frontal_render(view.image);
+      row["frontal"] = m;
+      row["pass"] = passes(m);
+      passed += row["pass"].get<bool>();
+      ++measured;
+      if (mirror.empty()) mirror = mirror_vertices(geo.mesh.uv);
+      if (!c.mirror_of.empty() && meshes.count(c.mirror_of)) {
+        row["mirror_rms_of_face_width"] = mirror_rms(meshes[c.mirror_of], geo.mesh, mirror);
+      }
+      meshes[c.name] = geo.mesh;
+      cv::Mat render = m.value("found", false)
+                           ? pipeline::draw_landmarks(view.image, m["landmarks"].get<Landmarks68>())
+                           : view.image.clone();
+      render = tile(render, 256);
+      char text[96];
+      if (m.value("found", false)) {
+        std::snprintf(text, sizeof text, "yaw proxy %+.3f  jaw %.3f", m["yaw_proxy"].get<double>(),
+                      m["jaw_balance"].get<double>());
+      } else {
+        std::snprintf(text, sizeof text, "no face on the render");
+      }
+      label(render, text, 0,
+            row["pass"].get<bool>() ? cv::Scalar(0, 140, 0) : cv::Scalar(0, 0, 220));
+      cv::Mat left = tile(c.content, 256), right = tile(c.style, 256);
+      char pose_text[64];
+      std::snprintf(pose_text, sizeof pose_text, "yaw %+.1f", geo.content.pose.yaw_deg);
+      label(left, c.name, 0, cv::Scalar(0, 0, 0));
+      label(left, pose_text, 1, cv::Scalar(0, 0, 0));
+      std::snprintf(pose_text, sizeof pose_text, "yaw %+.1f", geo.style.pose.yaw_deg);
+      label(right, pose_text, 0, cv::Scalar(0, 0, 0));
+      cv::Mat strip;
+      cv::hconcat(std::vector<cv::Mat>{left, right, render}, strip);
+      strips.push_back(strip);
+      row["frontal"].erase("landmarks");
+    } catch (const Error& e) {
+      row["error"] = {{"code", error_code_name(e.code())}, {"message", e.what()}};
+    }
+    say("[" + std::to_string(i + 1) + "/" + std::to_string(cases.size()) + "] " + c.name + ": " +
+        (row.contains("frontal") ? row["frontal"].dump() : row["error"].dump()));
+    rows.push_back(row);
+  }
+  double worst_mirror = 0;
+  for (const json& row : rows) {
+    if (row.contains("mirror_rms_of_face_width")) {
+      worst_mirror = std::max(worst_mirror, row["mirror_rms_of_face_width"].get<double>());
+    }
+  }
+  json report = {
+      {"frontal_photo", photo.stem},
+      {"frontal_artwork", artwork.stem},
+      {"turned_deg", options.turned_deg},
+      {"view_size", options.view_size},
+      {"limits",
+       {{"yaw_proxy", kYawProxyLimit}, {"jaw_balance", {kJawBalanceLow, kJawBalanceHigh}}}},
+      {"cases", rows},
+      {"passed", passed},
+      {"measured", measured},
+      {"worst_mirror_rms_of_face_width", worst_mirror}};
+  fs::create_directories(options.out_dir);
+  std::ofstream(options.out_dir / "eval_pose.json") << report.dump(1) << "\n";
+  if (!strips.empty()) {
+    cv::Mat sheet;
+    cv::vconcat(strips, sheet);
+    cv::imwrite((options.out_dir / "eval_pose.png").string(), sheet);
+  }
+  return report;
+}
+
+std::string pose_summary_table(const json& report) {
+  std::string out;
+  char line[256];
+  std::snprintf(line, sizeof line, "%-44s %9s %9s %7s %7s %10s %5s\n", "case", "in yaw", "art yaw",
+                "proxy", "jaw", "mirror rms", "pass");
+  out += line;
+  for (const json& row : report["cases"]) {
+    if (!row.contains("frontal")) {
+      std::snprintf(line, sizeof line, "%-44s %s\n", row["case"].get<std::string>().c_str(),
+                    row["error"]["code"].get<std::string>().c_str());
+      out += line;
+      continue;
+    }
+    const json& m = row["frontal"];
+    const bool found = m.value("found", false);
+    std::snprintf(
+        line, sizeof line, "%-44s %+9.1f %+9.1f %+7.3f %7.3f %10s %5s\n",
+        row["case"].get<std::string>().c_str(), row["content_pose"]["yaw_deg"].get<double>(),
+        row["style_pose"]["yaw_deg"].get<double>(), found ? m["yaw_proxy"].get<double>() : NAN,
+        found ? m["jaw_balance"].get<double>() : NAN,
+        row.contains("mirror_rms_of_face_width")
+            ? (std::to_string(row["mirror_rms_of_face_width"].get<double>() * 100).substr(0, 5) +
+               " %")
+                  .c_str()
+            : "",
+        row["pass"].get<bool>() ? "yes" : "NO");
+    out += line;
+  }
+  std::snprintf(line, sizeof line, "passed %d of %d; worst mirror RMS %.2f %% of the face width\n",
+                report["passed"].get<int>(), report["measured"].get<int>(),
+                100 * report["worst_mirror_rms_of_face_width"].get<double>());
+  out += line;
+  return out;
+}
+
+}  // namespace p3d::evaluation

@@ -1,0 +1,80 @@
+#include "pipeline/geometry/pose_refinement.h"
+
+#include <Eigen/Geometry>
+
+#include "pipeline/face/mirror.h"
+#include "pipeline/geometry/canonical_texture.h"
+#include "pipeline/geometry/face_topology.h"
+#include "pipeline/render/camera.h"
+#include "pipeline/render/rasterizer.h"
+#include "proto/error.h"
+
+namespace p3d::geometry {
+namespace {
+
+// Side of the pictures looked at, and the share of it the face fills: as large as BlazeFace
+// needs, small enough to cost a few milliseconds.
+constexpr int kLookSize = 256;
+constexpr double kLookFill = 0.6;
+constexpr int kLookTexture = 256;
+// A residual turn below this ends the refinement.
+constexpr double kSettledDeg = 0.25;
+
+render::Mesh coarse_mesh(const face::Mesh468& points) {
+  static const FaceTopology topology = load_face_topology();
+  render::Mesh mesh;
+  mesh.faces = topology.faces;
+  mesh.uv = topology.uv;
+  mesh.vertices = render::Vertices(kFaceMeshPoints, 3);
+  for (int i = 0; i < kFaceMeshPoints; ++i) {
+    mesh.vertices.row(i) << points[i][0], points[i][1], points[i][2];
+  }
+  return mesh;
+}
+
+}  // namespace
+
+PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
+                                const face::Mesh468& mesh, int max_rounds) {
+  PoseRefinement out;
+  out.initial = out.pose = face::estimate_head_pose(mesh);
+  const render::Mesh in_image = coarse_mesh(mesh);
+  TextureOptions texture_options;
+  texture_options.size = kLookTexture;
+  const cv::Mat texture = project_texture(in_image, image, texture_options).texture;
+  render::RenderOptions render_options;
+  render_options.texture_width = render_options.texture_height = kLookTexture;
+  render_options.cull_back_faces = true;
+  face::FaceOptions look;
+  look.label = "frontalised face";
+  look.method = face::Method::kBlazeface;
+  for (int round = 0; round < max_rounds; ++round) {
+    render::Mesh frontal = in_image;
+    const Eigen::Matrix3d back = out.pose.rotation.transpose();
+    for (Eigen::Index i = 0; i < frontal.vertices.rows(); ++i) {
+      frontal.vertices.row(i) =
+          (back * (in_image.vertices.row(i).transpose() - out.pose.centre) + out.pose.centre)
+              .transpose();
+    }
+    const render::Camera camera =
+        render::orbit_camera(frontal, 0, 0, kLookSize, kLookSize, kLookFill);
+    const cv::Mat picture = render::shade(render::render(frontal, camera, render_options), texture,
+                                          cv::Scalar::all(255));
+    face::HeadPose seen;
+    try {
+      seen =
+          face::estimate_head_pose(face::analyze_with_mirror(analyzer, picture, look).face.mesh468);
+    } catch (const Error& e) {
+      if (e.code() != ErrorCode::kNoFace) throw;
+      break;
+    }
+    out.residual_deg = Eigen::AngleAxisd(seen.rotation).angle() * 180 / M_PI;
+    if (out.residual_deg < kSettledDeg) break;
+    out.pose.rotation = out.pose.rotation * seen.rotation;
+    face::set_angles(out.pose);
+    ++out.rounds;
+  }
+  return out;
+}
+
+}  // namespace p3d::geometry

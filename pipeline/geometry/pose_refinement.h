@@ -1,0 +1,26 @@
+#pragma once
+// Head pose by analysis and synthesis. The face mesh reports a strongly turned head as turned
+// less than it is (face/head_pose.h), so its pose is refined by looking at the result: the face
+// is turned to frontal by the current estimate, drawn with the image's own colours, and the face
+// mesh is run on that picture; whatever turn it still sees there is taken out too, until the
+// drawn face reads frontal. Near frontal the face mesh is accurate, so a few rounds suffice.
+
+#include <opencv2/core.hpp>
+
+#include "pipeline/face/head_pose.h"
+
+namespace p3d::geometry {
+
+struct PoseRefinement {
+  face::HeadPose pose;      // refined
+  face::HeadPose initial;   // the face mesh's own estimate
+  int rounds = 0;           // rounds that changed the estimate
+  double residual_deg = 0;  // the turn the last look still saw
+};
+
+// `mesh` is the face's 468-point mesh on `image` (8-bit BGR). A round whose picture shows no face
+// ends the refinement with the estimate so far.
+PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
+                                const face::Mesh468& mesh, int max_rounds = 4);
+
+}  // namespace p3d::geometry

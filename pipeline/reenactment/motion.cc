@@ -1,0 +1,248 @@
+#include "pipeline/reenactment/motion.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <mutex>
+
+#include <Eigen/SVD>
+
+#include "pipeline/geometry/face_topology.h"
+#include "proto/error.h"
+
+namespace p3d::reenactment {
+namespace {
+
+using nlohmann::json;
+constexpr int kPoints = geometry::kFaceMeshPoints;
+
+const geometry::Subdivision& subdivision(int rounds) {
+  static const geometry::FaceTopology topology = geometry::load_face_topology();
+  static std::map<int, geometry::Subdivision> cache;
+  static std::mutex mutex;
+  std::lock_guard<std::mutex> lock(mutex);
+  auto found = cache.find(rounds);
+  if (found == cache.end()) {
+    found = cache.emplace(rounds, geometry::subdivide(topology.faces, kPoints, rounds)).first;
+  }
+  return found->second;
+}
+
+Eigen::VectorXd flat(const face::Mesh468& shape) {
+  Eigen::VectorXd v(3 * shape.size());
+  for (size_t i = 0; i < shape.size(); ++i) {
+    for (int k = 0; k < 3; ++k) v(3 * i + k) = shape[i][k];
+  }
+  return v;
+}
+
+// A displacement of the 468 points (3 * 468, pixels) on the dense stylized mesh: through the
+// subdivision, each dense vertex scaled by its local stretch.
+render::Vertices to_dense(const Eigen::VectorXd& coarse, const geometry::Subdivision& s,
+                          const Eigen::VectorXd& stretch) {
+  const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> points(
+      coarse.data(), kPoints, 3);
+  render::Vertices dense = s.positions * points;
+  for (Eigen::Index v = 0; v < dense.rows(); ++v) dense.row(v) *= stretch(v);
+  return dense;
+}
+
+// How much the stylization stretched the face around each vertex: the square root of the
+// area ratio of its faces, stylized over rest, kept within [0.5, 2].
+Eigen::VectorXd local_stretch(const Rig& rig) {
+  const Eigen::Index n = rig.mesh.vertices.rows();
+  Eigen::VectorXd styled = Eigen::VectorXd::Zero(n), rest = Eigen::VectorXd::Zero(n);
+  const auto area = [](const render::Vertices& v, int a, int b, int c) {
+    return 0.5 * (v.row(b) - v.row(a)).cross(v.row(c) - v.row(a)).norm();
+  };
+  for (Eigen::Index f = 0; f < rig.mesh.faces.rows(); ++f) {
+    const int a = rig.mesh.faces(f, 0), b = rig.mesh.faces(f, 1), c = rig.mesh.faces(f, 2);
+    const double s = area(rig.mesh.vertices, a, b, c), r = area(rig.rest, a, b, c);
+    for (int v : {a, b, c}) styled(v) += s, rest(v) += r;
+  }
+  Eigen::VectorXd stretch(n);
+  for (Eigen::Index v = 0; v < n; ++v) {
+    stretch(v) = rest(v) > 0 ? std::clamp(std::sqrt(styled(v) / rest(v)), 0.5, 2.0) : 1.0;
+  }
+  return stretch;
+}
+
+json vertices_json(const render::Vertices& v) {
+  json out = json::array();
+  for (Eigen::Index i = 0; i < v.rows(); ++i) {
+    for (int k = 0; k < 3; ++k) out.push_back(std::round(v(i, k) * 1e4) / 1e4);
+  }
+  return out;
+}
+
+render::Vertices vertices_from_json(const json& values, Eigen::Index rows) {
+  if (!values.is_array() || static_cast<Eigen::Index>(values.size()) != 3 * rows) {
+    throw Error(ErrorCode::kInvalidArgument, "rig: vertex array of the wrong size");
+  }
+  render::Vertices v(rows, 3);
+  for (Eigen::Index i = 0; i < rows; ++i) {
+    for (int k = 0; k < 3; ++k) v(i, k) = values[3 * i + k].get<double>();
+  }
+  return v;
+}
+
+}  // namespace
+
+json rig_to_json(const Rig& rig) {
+  return {{"version", 1},
+          {"subdivisions", rig.subdivisions},
+          {"pixels_per_cm", rig.pixels_per_cm},
+          {"vertices", vertices_json(rig.mesh.vertices)},
+          {"rest", vertices_json(rig.rest)}};
+}
+
+Rig rig_from_json(const json& j) {
+  try {
+    Rig rig;
+    rig.subdivisions = j.at("subdivisions").get<int>();
+    if (j.at("version").get<int>() != 1 || rig.subdivisions < 0 || rig.subdivisions > 3) {
+      throw Error(ErrorCode::kInvalidArgument, "rig: unknown version or subdivisions");
+    }
+    rig.pixels_per_cm = j.at("pixels_per_cm").get<double>();
+    if (!(rig.pixels_per_cm > 0)) throw Error(ErrorCode::kInvalidArgument, "rig: bad scale");
+    static const geometry::FaceTopology topology = geometry::load_face_topology();
+    const geometry::Subdivision& s = subdivision(rig.subdivisions);
+    rig.mesh.faces = s.faces;
+    rig.mesh.uv = s.texcoords * topology.uv;
+    rig.mesh.vertices = vertices_from_json(j.at("vertices"), s.positions.rows());
+    rig.rest = vertices_from_json(j.at("rest"), s.positions.rows());
+    render::validate_mesh(rig.mesh);
+    return rig;
+  } catch (const json::exception& e) {
+    throw Error(ErrorCode::kInvalidArgument, std::string("rig: malformed (") + e.what() + ")");
+  }
+}
+
+json Motion::summary() const {
+  json names = json::array();
+  for (const auto& t : targets) names.push_back(t.name);
+  return {{"tracked_frames", frames.size()},
+          {"basis_size", basis_size},
+          {"morph_targets", names},
+          {"residual_energy_curve", residual_curve},
+          {"residual_rms_px", residual_rms_px}};
+}
+
+Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptions& options) {
+  const geometry::Subdivision& s = subdivision(rig.subdivisions);
+  if (s.positions.rows() != rig.mesh.vertices.rows() ||
+      rig.rest.rows() != rig.mesh.vertices.rows()) {
+    throw Error(ErrorCode::kInvalidArgument, "reenactment: the rig's mesh is not the face mesh");
+  }
+  const auto& frames = track.tracked;
+  const int t_count = static_cast<int>(frames.size());
+  // Shapes and rotations averaged over neighbouring tracked frames: the tracker jitters by a
+  // fraction of a pixel from frame to frame, which the eye sees on a still head.
+  std::vector<Eigen::VectorXd> shapes(t_count);
+  Motion motion;
+  for (int t = 0; t < t_count; ++t) {
+    Eigen::VectorXd sum = Eigen::VectorXd::Zero(3 * kPoints);
+    Eigen::Vector4d q_sum = Eigen::Vector4d::Zero();
+    const Eigen::Quaterniond centre(frames[t].pose.rotation);
+    int n = 0;
+    for (int u = std::max(0, t - options.smoothing_radius);
+         u <= std::min(t_count - 1, t + options.smoothing_radius); ++u) {
+      if (std::abs(frames[u].index - frames[t].index) > options.smoothing_radius) continue;
+      sum += flat(frames[u].shape);
+      Eigen::Quaterniond q(frames[u].pose.rotation);
+      if (q.dot(centre) < 0) q.coeffs() = -q.coeffs();
+      q_sum += q.coeffs();
+      ++n;
+    }
+    shapes[t] = sum / n;
+    motion.rotations.push_back(Eigen::Quaterniond(Eigen::Vector4d(q_sum / n)).normalized());
+    motion.frames.push_back(frames[t].index);
+    motion.times.push_back(frames[t].index / track.fps);
+  }
+  // Displacements from the neutral (first) frame, in the stylized head's pixels.
+  Eigen::MatrixXd d(t_count, 3 * kPoints);
+  for (int t = 0; t < t_count; ++t) {
+    d.row(t) = ((shapes[t] - shapes[0]) * rig.pixels_per_cm).transpose();
+  }
+  // Uncentred PCA, so that weight 0 is the neutral face: D = U S V^T, frame t's weights U S.
+  const Eigen::BDCSVD<Eigen::MatrixXd> svd(d, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXd sigma = svd.singularValues();
+  const double total = sigma.squaredNorm();
+  int k = 0;
+  motion.residual_curve.push_back(1.0);
+  double kept = 0;
+  for (Eigen::Index i = 0; i < sigma.size() && i < options.max_basis; ++i) {
+    kept += sigma(i) * sigma(i);
+    motion.residual_curve.push_back(total > 0 ? 1.0 - kept / total : 0.0);
+  }
+  while (k < static_cast<int>(motion.residual_curve.size()) - 1 &&
+         motion.residual_curve[k] > options.residual_energy) {
+    ++k;
+  }
+  k = std::max(k, total > 0 ? 1 : 0);
+  const Eigen::VectorXd stretch = local_stretch(rig);
+  Eigen::MatrixXd weights = svd.matrixU().leftCols(k) * sigma.head(k).asDiagonal();
+  Eigen::MatrixXd basis = svd.matrixV().leftCols(k);
+  for (int i = 0; i < k; ++i) {
+    // Weights within [-1, 1], as viewers' sliders expect.
+    const double peak = weights.col(i).cwiseAbs().maxCoeff();
+    if (peak > 0) weights.col(i) /= peak, basis.col(i) *= peak;
+    motion.targets.push_back(
+        {"motion_" + std::to_string(i + 1), to_dense(basis.col(i), s, stretch)});
+  }
+  motion.basis_size = k;
+  const Eigen::MatrixXd missed = d - weights * basis.transpose();
+  motion.residual_rms_px = t_count ? std::sqrt(missed.squaredNorm() / (t_count * kPoints)) : 0.0;
+
+  // Named expressions: the displacement of the frame where the mouth is widest open, and of the
+  // one where the eyes are most closed, where the video shows one clearly.
+  const auto shape_of = [&](int t) {
+    face::Mesh468 m(kPoints);
+    for (int i = 0; i < kPoints; ++i)
+      m[i] = {shapes[t](3 * i), shapes[t](3 * i + 1), shapes[t](3 * i + 2)};
+    return m;
+  };
+  int widest = 0, closest = 0;
+  std::vector<double> mouth(t_count), eyes(t_count);
+  for (int t = 0; t < t_count; ++t) {
+    const face::Mesh468 m = shape_of(t);
+    mouth[t] = mouth_opening(m);
+    eyes[t] = eye_opening(m);
+    if (mouth[t] > mouth[widest]) widest = t;
+    if (eyes[t] < eyes[closest]) closest = t;
+  }
+  if (mouth[widest] - mouth[0] > 0.05) {
+    motion.targets.push_back({"mouth_open", to_dense(d.row(widest).transpose(), s, stretch)});
+  }
+  if (eyes[0] - eyes[closest] > 0.03) {
+    motion.targets.push_back({"eyes_closed", to_dense(d.row(closest).transpose(), s, stretch)});
+  }
+  for (int t = 0; t < t_count; ++t) {
+    std::vector<double> w(motion.targets.size(), 0.0);
+    for (int i = 0; i < k; ++i) w[i] = weights(t, i);
+    motion.weights.push_back(std::move(w));
+  }
+  return motion;
+}
+
+render::Vertices frame_vertices(const Rig& rig, const Motion& motion, size_t frame) {
+  render::Vertices v = rig.mesh.vertices;
+  for (size_t i = 0; i < motion.targets.size(); ++i) {
+    const double w = motion.weights.at(frame)[i];
+    if (w != 0) v += w * motion.targets[i].displacement;
+  }
+  return v;
+}
+
+std::vector<exporter::Animation> motion_animations(const Motion& motion) {
+  std::vector<exporter::Animation> animations;
+  animations.push_back({"reenactment", motion.times, motion.weights, motion.rotations});
+  for (size_t i = motion.basis_size; i < motion.targets.size(); ++i) {
+    std::vector<double> off(motion.targets.size(), 0.0), on = off;
+    on[i] = 1.0;
+    animations.push_back({"expression:" + motion.targets[i].name, {0.0, 1.0}, {off, on}, {}});
+  }
+  return animations;
+}
+
+}  // namespace p3d::reenactment

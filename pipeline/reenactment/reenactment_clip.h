@@ -1,0 +1,27 @@
+#pragma once
+// The clip people compare a reenactment by: every driving frame on the left and the stylized
+// head rendered with that frame's expression and head pose on the right, at the same height.
+// WebM (VP8) through OpenCV's FFmpeg backend: Chromium plays it. Torch-free.
+
+#include <filesystem>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "pipeline/core/video_io.h"
+#include "pipeline/reenactment/motion.h"
+
+namespace p3d::reenactment {
+
+// The right half of frame `frame` of the clip: `height` pixels square, on white. Video frames
+// without a face show the last tracked frame's expression and pose.
+cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
+                     int height);
+
+// Encodes the clip into `path` (a .webm file) and returns its width; the head is the right-most
+// `height` x `height` square. Throws p3d::Error(kInternal) when the encoder is unavailable.
+int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion& motion,
+                           const core::Video& video, const std::filesystem::path& path,
+                           int height = 256);
+
+}  // namespace p3d::reenactment

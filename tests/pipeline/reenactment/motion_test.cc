@@ -1,0 +1,110 @@
+#include "pipeline/reenactment/motion.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "pipeline/geometry/face_topology.h"
+#include "proto/error.h"
+#include "tests/pipeline/geometry/synthetic_face.h"
+
+namespace p3d::reenactment {
+namespace {
+
+// A rig over the dome stand-in for a face: the stylized mesh is the rest mesh widened by 20 %.
+Rig dome_rig() {
+  const geometry::FaceTopology t = geometry::load_face_topology();
+  const geometry::Subdivision s = geometry::subdivide(t.faces, geometry::kFaceMeshPoints, 1);
+  Rig rig;
+  rig.mesh = geometry::dense_face_mesh(s, t.uv, geometry::testing::dome_points(t));
+  rig.rest = rig.mesh.vertices;
+  rig.mesh.vertices.col(0) = (rig.mesh.vertices.col(0).array() - 256) * 1.2 + 256;
+  rig.pixels_per_cm = 10;
+  rig.subdivisions = 1;
+  return rig;
+}
+
+// Frames of the canonical head opening its mouth (lower lip, point 14, and the chin region
+// down by up to 1 cm) and turning its head; `opening[t]` in [0, 1].
+DrivingTrack synthetic_track(const std::vector<double>& opening) {
+  DrivingTrack track;
+  track.fps = 25;
+  track.frames = static_cast<int>(opening.size());
+  const face::CanonicalHead& head = face::canonical_head();
+  for (size_t t = 0; t < opening.size(); ++t) {
+    TrackedFrame f;
+    f.index = static_cast<int>(t);
+    f.shape = head.points;
+    for (face::Point3& p : f.shape) {
+      if (p[1] > head.points[14][1] - 0.05) p[1] += opening[t];  // y down: below the lower lip
+    }
+    f.pose.rotation = face::head_rotation(10.0 * std::sin(0.3 * t), 0, 0);
+    track.tracked.push_back(f);
+  }
+  return track;
+}
+
+TEST(MotionTest, AFewTargetsCarryTheMotionAndTheWeightsFollowIt) {
+  const Rig rig = dome_rig();
+  std::vector<double> opening;
+  for (int t = 0; t < 40; ++t) opening.push_back(0.5 - 0.5 * std::cos(0.4 * t));
+  MotionOptions options;
+  options.smoothing_radius = 0;
+  const Motion motion = build_motion(rig, synthetic_track(opening), options);
+  // One pattern scaled per frame: one component holds it.
+  EXPECT_EQ(motion.basis_size, 1);
+  EXPECT_LT(motion.residual_rms_px, 1e-6);
+  ASSERT_EQ(motion.weights.size(), 40u);
+  ASSERT_EQ(motion.frames.size(), 40u);
+  EXPECT_NEAR(motion.times[10], 0.4, 1e-12);
+  // Weights are scaled to a peak of 1.
+  const double peak = *std::max_element(opening.begin(), opening.end());
+  for (int t = 0; t < 40; ++t) {
+    EXPECT_NEAR(std::abs(motion.weights[t][0]), opening[t] / peak, 1e-6) << t;
+  }
+  // The named expression of the widest-open frame, after the basis.
+  ASSERT_EQ(motion.targets.size(), 2u);
+  EXPECT_EQ(motion.targets[0].name, "motion_1");
+  EXPECT_EQ(motion.targets[1].name, "mouth_open");
+  // The widest frame moves the chin by 1 cm = 10 px of the stylized head, scaled by how much
+  // the stylization stretched it there (about 1.2^0.5 for a 20 % wider face).
+  const double moved = motion.targets[1].displacement.col(1).maxCoeff();
+  EXPECT_GT(moved, 10 * 1.05);
+  EXPECT_LT(moved, 10 * 1.2);
+  EXPECT_GT(motion.targets[1].displacement.col(1).minCoeff(), -1e-9);  // nothing moves up
+  // The neutral frame is the rig's mesh; rotations are the frames' poses.
+  EXPECT_LT((frame_vertices(rig, motion, 0) - rig.mesh.vertices).cwiseAbs().maxCoeff(), 1e-9);
+  for (int t = 0; t < 40; ++t) {
+    const Eigen::Quaterniond expected(face::head_rotation(10.0 * std::sin(0.3 * t), 0, 0));
+    EXPECT_LT(motion.rotations[t].angularDistance(expected), 1e-9);
+  }
+  const std::vector<exporter::Animation> animations = motion_animations(motion);
+  ASSERT_EQ(animations.size(), 2u);
+  EXPECT_EQ(animations[0].name, "reenactment");
+  EXPECT_EQ(animations[1].name, "expression:mouth_open");
+  EXPECT_EQ(animations[1].weights.back(), (std::vector<double>{0, 1}));
+}
+
+TEST(MotionTest, AStillFaceHasNoNamedExpressions) {
+  const Motion motion = build_motion(dome_rig(), synthetic_track(std::vector<double>(10, 0.0)));
+  EXPECT_LT(motion.residual_rms_px, 1e-9);
+  for (const auto& target : motion.targets) EXPECT_NE(target.name, "mouth_open");
+}
+
+TEST(MotionTest, RigSurvivesItsJsonForm) {
+  const Rig rig = dome_rig();
+  const Rig back = rig_from_json(rig_to_json(rig));
+  EXPECT_EQ(back.mesh.faces, rig.mesh.faces);
+  EXPECT_LT((back.mesh.uv - rig.mesh.uv).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT((back.mesh.vertices - rig.mesh.vertices).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_LT((back.rest - rig.rest).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_EQ(back.pixels_per_cm, 10);
+  nlohmann::json broken = rig_to_json(rig);
+  broken["vertices"].erase(0);
+  EXPECT_THROW(rig_from_json(broken), Error);
+  EXPECT_THROW(rig_from_json(nlohmann::json::object()), Error);
+}
+
+}  // namespace
+}  // namespace p3d::reenactment
