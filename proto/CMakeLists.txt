@@ -1,6 +1,7 @@
 # The wire contract: types and error codes shared by the server and the pipeline.
 add_library(p3d_proto
   error.cc
+  http_url.cc
   job.cc
   job_resource.cc
 )

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "proto/error.h"
+#include "proto/http_url.h"
 
 namespace p3d {
 namespace {
@@ -67,9 +68,26 @@ json landmarks_to_json(const Landmarks68& points) {
 const std::set<std::string> kKnownParams = {
     "preset",      "seed",      "style_weight", "content_weight",    "geometry_scale",
     "iterations",  "view_size", "texture_size", "content_landmarks", "style_landmarks",
-    "content_box", "style_box"};
+    "content_box", "style_box", "webhook",      "webhook_events_filter"};
 
 const char* const kPresets[] = {"fast", "default", "high"};
+
+// The filter in kWebhookEvents order without repeats, so the normal form is a fixed point.
+std::vector<std::string> events_filter_from(const json& j) {
+  const std::string field = "webhook_events_filter";
+  if (!j.is_array() || j.empty()) bad(field, "must be a non-empty array of start, output, completed");
+  for (const json& item : j) {
+    if (std::find(std::begin(kWebhookEvents), std::end(kWebhookEvents), item) ==
+        std::end(kWebhookEvents)) {
+      bad(field, "must hold only start, output, completed");
+    }
+  }
+  std::vector<std::string> events;
+  for (const char* event : kWebhookEvents) {
+    if (std::find(j.begin(), j.end(), event) != j.end()) events.push_back(event);
+  }
+  return events;
+}
 
 json range_control(double value, ParamRange range) {
   return {{"default", value}, {"minimum", range.min}, {"maximum", range.max}};
@@ -83,7 +101,10 @@ json job_params_form() {
           {"seed", {{"default", defaults.seed}, {"minimum", 0}}},
           {"style_weight", range_control(defaults.style_weight, kWeightRange)},
           {"content_weight", range_control(defaults.content_weight, kWeightRange)},
-          {"geometry_scale", range_control(defaults.geometry_scale, kGeometryScaleRange)}};
+          {"geometry_scale", range_control(defaults.geometry_scale, kGeometryScaleRange)},
+          {"webhook", {{"default", nullptr}, {"format", "uri"}, {"schemes", {"http", "https"}}}},
+          {"webhook_events_filter",
+           {{"default", defaults.webhook_events_filter}, {"choices", kWebhookEvents}}}};
 }
 
 JobParams parse_job_params(const json& j) {
@@ -138,6 +159,15 @@ JobParams parse_job_params(const json& j) {
   }
   if (j.contains("content_box")) p.content_box = box_from(j["content_box"], "content_box");
   if (j.contains("style_box")) p.style_box = box_from(j["style_box"], "style_box");
+  if (j.contains("webhook")) {
+    if (!j["webhook"].is_string()) bad("webhook", "must be an http:// or https:// URL");
+    p.webhook = j["webhook"].get<std::string>();
+    parse_http_url(p.webhook, "webhook");
+  }
+  if (j.contains("webhook_events_filter")) {
+    if (p.webhook.empty()) bad("webhook_events_filter", "needs a webhook");
+    p.webhook_events_filter = events_filter_from(j["webhook_events_filter"]);
+  }
   return p;
 }
 
@@ -158,6 +188,10 @@ json job_params_to_json(const JobParams& p) {
   }
   if (p.style_box) {
     j["style_box"] = {p.style_box->x, p.style_box->y, p.style_box->width, p.style_box->height};
+  }
+  if (!p.webhook.empty()) {
+    j["webhook"] = p.webhook;
+    j["webhook_events_filter"] = p.webhook_events_filter;
   }
   return j;
 }

@@ -35,7 +35,16 @@ struct JobParams {
   std::optional<Landmarks68> style_landmarks;
   std::optional<FaceBox> content_box;
   std::optional<FaceBox> style_box;
+  // Where the service POSTs the job resource as it changes ("" = nowhere), and on which events
+  // (kWebhookEvents; Replicate's names). Checked by parse_job_params as a URL only; whether
+  // its host may be called is the server's decision.
+  std::string webhook;
+  std::vector<std::string> webhook_events_filter = {"output", "completed"};
 };
+
+// The events a webhook may ask for, in the order a job goes through them: it starts running,
+// it shows a new live picture (JobProgress::pictures), it ends (succeeded, failed or canceled).
+constexpr const char* kWebhookEvents[] = {"start", "output", "completed"};
 
 struct ParamRange {
   double min, max;

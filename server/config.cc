@@ -7,6 +7,7 @@
 #include "pipeline/core/image_io.h"
 #include "proto/error.h"
 #include "server/store/job_store.h"
+#include "server/webhooks/webhook_signature.h"
 
 namespace p3d::server {
 namespace {
@@ -228,6 +229,20 @@ const std::vector<Setting>& server_settings() {
        "browser origins allowed to call the API (* = any)",
        [](C& c, S v) { c.cors_origins = split_list(v); },
        [](const C& c) { return join(c.cors_origins); }},
+      {"webhook-secret", "PORTRAIT3D_WEBHOOK_SECRET", "SECRET,...",
+       "Standard Webhooks secrets (whsec_ + base64) that sign webhook calls; several = "
+       "rotation, each signs (none: jobs may not ask for a webhook)",
+       [](C& c, S v) {
+         c.webhook_secrets = split_list(v);
+         for (const std::string& secret : c.webhook_secrets) {
+           decode_webhook_secret(secret, "webhook-secret");
+         }
+       },
+       [](const C&) { return std::string("(none)"); }, SettingScope::kBoth},
+      {"webhook-allow-hosts", "PORTRAIT3D_WEBHOOK_ALLOW_HOSTS", "HOST,...",
+       "webhook hosts called although they are loopback, private or link-local addresses",
+       [](C& c, S v) { c.webhook_allow_hosts = split_list(v); },
+       [](const C& c) { return join(c.webhook_allow_hosts); }, SettingScope::kBoth},
       {"web-dir", "PORTRAIT3D_WEB_DIR", "DIR",
        "the web app served at / (default: web/ beside the executable)",
        [](C& c, S v) { c.web_dir = v; },

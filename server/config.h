@@ -38,6 +38,10 @@ struct ServerConfig {
   std::vector<std::string> api_keys;      // empty = no authentication
   std::vector<std::string> cors_origins;  // "*" allows any origin
   std::filesystem::path web_dir;          // the web app's files; "" = the installed web/
+  // Standard Webhooks secrets ("whsec_..."); every one signs each call (rotation). None = jobs
+  // may not ask for a webhook.
+  std::vector<std::string> webhook_secrets;
+  std::vector<std::string> webhook_allow_hosts;  // webhook hosts exempt from the address check
 
   // Resolves the "sized for the machine" defaults for a machine with `cores` cores.
   void size_for_machine(int cores);

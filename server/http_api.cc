@@ -11,10 +11,12 @@
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/sha256.h"
 #include "proto/error.h"
+#include "proto/http_url.h"
 #include "proto/job.h"
 #include "server/json_log.h"
 #include "server/problem.h"
 #include "server/web_app.h"
+#include "server/webhooks/webhook_destination.h"
 
 namespace p3d::server {
 namespace {
@@ -99,11 +101,74 @@ UploadedImage read_image(const ApiContext& ctx, const Request& req, const std::s
   return {std::move(bytes), extension};
 }
 
-json read_params(const Request& req) {
+// A webhook this server will call: it can sign the calls, and the host is not internal
+// (webhook_destination.h).
+void check_webhook(const ApiContext& ctx, const std::string& webhook) {
+  if (ctx.config.webhook_secrets.empty()) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "webhook: this server has no secret to sign webhook calls with (--webhook-secret)");
+  }
+  try {
+    webhook_address(parse_http_url(webhook, "webhook"), ctx.config.webhook_allow_hosts, "webhook");
+  } catch (const Error& e) {
+    throw Error(ErrorCode::kInvalidArgument, e.what());  // a host that does not resolve, too
+  }
+}
+
+json read_params(const ApiContext& ctx, const Request& req) {
   if (!req.has_file("params")) return job_params_to_json(JobParams{});
   const json j = json::parse(req.get_file_value("params").content, nullptr, false);
   if (j.is_discarded()) throw Error(ErrorCode::kInvalidArgument, "params: not valid JSON");
-  return job_params_to_json(parse_job_params(j));
+  const JobParams params = parse_job_params(j);
+  if (!params.webhook.empty()) check_webhook(ctx, params.webhook);
+  return job_params_to_json(params);
+}
+
+// The seconds of a `Prefer: wait=N` (RFC 7240), at most kMaxWaitSeconds; nullopt without one.
+// Preferences are hints: a malformed one is ignored, as the RFC asks.
+constexpr int kMaxWaitSeconds = 60;
+std::optional<int> preferred_wait(const Request& req) {
+  for (size_t i = 0; i < req.get_header_value_count("Prefer"); ++i) {
+    std::stringstream in(req.get_header_value("Prefer", i));
+    std::string item;
+    while (std::getline(in, item, ',')) {
+      item = item.substr(0, item.find(';'));  // preference parameters do not matter here
+      item.erase(std::remove_if(item.begin(), item.end(), [](char c) { return c == ' '; }),
+                 item.end());
+      std::transform(item.begin(), item.end(), item.begin(),
+                     [](char c) { return char(std::tolower(uint8_t(c))); });
+      if (item.rfind("wait=", 0) != 0) continue;
+      std::string value = item.substr(5);
+      if (value.size() >= 2 && value.front() == '"' && value.back() == '"') {
+        value = value.substr(1, value.size() - 2);
+      }
+      if (value.empty() || value.size() > 9 ||
+          !std::all_of(value.begin(), value.end(), [](char c) { return std::isdigit(uint8_t(c)); })) {
+        continue;
+      }
+      return std::min(std::stoi(value), kMaxWaitSeconds);
+    }
+  }
+  return std::nullopt;
+}
+
+// The job once it has ended, or as it is when `seconds` have passed or the server stops.
+JobView wait_for_end(ApiContext& ctx, JobView job, const std::optional<std::string>& owner,
+                     int seconds) {
+  const auto deadline = Clock::now() + std::chrono::seconds(seconds);
+  uint64_t seen = ctx.runner.change_count();  // before the read, so no change is missed
+  for (;;) {
+    const std::optional<JobView> now = ctx.runner.view(job.id, owner);
+    if (!now) return job;  // deleted meanwhile: the job as it was accepted
+    job = *now;
+    const auto left = deadline - Clock::now();
+    if (is_terminal(job.state) || ctx.runner.stopping() || left <= Clock::duration::zero()) {
+      return job;
+    }
+    seen = ctx.runner.wait_for_change(
+        seen, std::chrono::duration_cast<std::chrono::milliseconds>(left) +
+                  std::chrono::milliseconds(1));
+  }
 }
 
 std::string idempotency_key(const Request& req) {
@@ -176,13 +241,24 @@ void post_job(ApiContext& ctx, const Request& req, Response& res) {
   Submission s;
   s.owner = owner_of(ctx, req).value_or("");
   s.idempotency_key = idempotency_key(req);
-  s.params = read_params(req);
+  s.params = read_params(ctx, req);
   s.content = read_image(ctx, req, "content");
   s.style = read_image(ctx, req, "style");
-  const auto [job, created] = ctx.runner.submit(std::move(s));
+  auto [job, created] = ctx.runner.submit(std::move(s));
   res.set_header("Location", job_path(job.id));
   if (!created) res.set_header("Idempotent-Replayed", "true");
-  send_json(res, 202, job_to_json(job));
+  // Prefer: wait=N holds this HTTP thread; at most half of them wait, so polls still get
+  // through. Beyond that the preference is not applied and the answer comes at once.
+  int status = 202;
+  if (const std::optional<int> wait = preferred_wait(req)) {
+    if (ctx.waiting_submissions.fetch_add(1) < std::max(1, ctx.config.http_threads / 2)) {
+      job = wait_for_end(ctx, job, owner_of(ctx, req), *wait);
+      res.set_header("Preference-Applied", "wait=" + std::to_string(*wait));
+      if (is_terminal(job.state)) status = 201;
+    }
+    ctx.waiting_submissions.fetch_sub(1);
+  }
+  send_json(res, status, job_to_json(job));
 }
 
 void get_job(ApiContext& ctx, const Request& req, Response& res) {
@@ -419,13 +495,14 @@ httplib::Server::HandlerResponse before_routing(ApiContext& ctx, const Request& 
   if (origin_allowed(ctx, origin)) {
     res.set_header("Access-Control-Allow-Origin", origin);
     res.set_header("Vary", "Origin");
-    res.set_header("Access-Control-Expose-Headers", "Location, ETag, Retry-After");
+    res.set_header("Access-Control-Expose-Headers",
+                   "Location, ETag, Retry-After, Preference-Applied");
   }
   if (req.method == "OPTIONS") {  // CORS preflight; browsers send no credentials with it
     if (origin_allowed(ctx, origin)) {
       res.set_header("Access-Control-Allow-Methods", "GET, POST, DELETE, OPTIONS");
       res.set_header("Access-Control-Allow-Headers",
-                     "Authorization, Content-Type, Idempotency-Key, If-None-Match");
+                     "Authorization, Content-Type, Idempotency-Key, If-None-Match, Prefer");
       res.set_header("Access-Control-Max-Age", "600");
     }
     res.status = 204;

@@ -23,6 +23,7 @@ struct ApiContext {
   Metrics& metrics;
   std::function<void()> readiness;
   std::atomic<int> event_streams{0};
+  std::atomic<int> waiting_submissions{0};  // POSTs holding their thread for Prefer: wait
 };
 
 // kApi: the whole API of openapi.yaml; kHealth: /healthz, /readyz and /metrics only (a worker).

@@ -139,25 +139,7 @@ std::pair<JobView, bool> JobRunner::submit(Submission s) {
 }
 
 JobView JobRunner::to_view(const JobRecord& r) {
-  JobView v;
-  v.id = r.id;
-  v.state = r.state;
-  v.stage = r.stage;
-  v.version = r.version;
-  v.created_ms = r.created_ms;
-  v.started_ms = r.started_ms;
-  v.finished_ms = r.finished_ms;
-  v.attempts = r.attempts;
-  v.params = r.params;
-  v.stage_seconds = r.stage_seconds;
-  v.error = r.error;
-  v.artifacts = r.artifacts;
-  if (r.state == JobState::kSucceeded) v.progress = 1;
-  if (r.state == JobState::kRunning) {
-    v.progress = r.progress;
-    v.cancel_requested = r.cancel_requested;
-    if (!r.live.is_null()) v.live = job_progress_from_json(r.live);
-  }
+  JobView v = job_view(r);
   if (r.state == JobState::kQueued) v.queue_position = store_.queue_position(r);
   return v;
 }
@@ -361,7 +343,7 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
       running->step = p.step;
       running->pictures_written = p.pictures_written;
       store_.set_progress(job.id, p.stage, std::clamp(p.fraction, 0.0, 1.0),
-                          job_progress_to_json(p));
+                          job_progress_to_json(p), new_pictures);
       if (new_stage) spdlog::info("stage {}", p.stage);
     };
     const JobOutcome outcome = job_fn_(input, progress, running->cancel);

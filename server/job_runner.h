@@ -94,6 +94,8 @@ class JobRunner {
   // Seconds a client should wait before retrying a submission that got 429.
   int retry_after_seconds();
   bool stopping();
+  // This process, as the holder of leases in the store.
+  const std::string& worker_name() const { return worker_name_; }
 
   // Stops taking jobs, gives running jobs `grace` to finish, then cancels and requeues them.
   // Returns false if a job function ignored its cancel flag (its thread is left behind).

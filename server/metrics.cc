@@ -45,6 +45,11 @@ void Metrics::observe_stage(const std::string& stage, double seconds) {
   h.sum += seconds;
 }
 
+void Metrics::count_webhook(const std::string& outcome) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++webhooks_[outcome];
+}
+
 std::string Metrics::render(const std::map<std::string, int64_t>& jobs_by_state,
                             int64_t queue_depth, int64_t running) const {
   std::ostringstream out;
@@ -74,6 +79,17 @@ std::string Metrics::render(const std::map<std::string, int64_t>& jobs_by_state,
     out << "portrait3d_stage_duration_seconds_sum{stage=\"" << stage << "\"} " << h.sum << "\n";
     out << "portrait3d_stage_duration_seconds_count{stage=\"" << stage << "\"} " << h.count << "\n";
   }
+  const auto webhooks = [&](const char* name, const char* outcome, const char* help) {
+    const auto it = webhooks_.find(outcome);
+    out << "# HELP " << name << " " << help << "\n# TYPE " << name << " counter\n"
+        << name << " " << (it == webhooks_.end() ? 0 : it->second) << "\n";
+  };
+  webhooks("portrait3d_webhook_deliveries_total", "delivered",
+           "Webhook deliveries this process made (answered 2xx).");
+  webhooks("portrait3d_webhook_retries_total", "retried",
+           "Webhook attempts of this process that failed and were scheduled again.");
+  webhooks("portrait3d_webhook_failures_total", "failed",
+           "Webhook deliveries this process gave up (retries spent or host refused).");
   out << "# HELP portrait3d_http_requests_total HTTP requests by route, method and status.\n"
          "# TYPE portrait3d_http_requests_total counter\n";
   for (const auto& [key, n] : requests_) {

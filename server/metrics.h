@@ -13,6 +13,9 @@ class Metrics {
  public:
   void count_request(const std::string& route, const std::string& method, int status);
   void observe_stage(const std::string& stage, double seconds);
+  // An attempt at a webhook delivery: "delivered", "retried" (failed, due again later) or
+  // "failed" (given up).
+  void count_webhook(const std::string& outcome);
 
   // Job gauges are read from the store at scrape time and passed in.
   std::string render(const std::map<std::string, int64_t>& jobs_by_state, int64_t queue_depth,
@@ -27,6 +30,7 @@ class Metrics {
   mutable std::mutex mutex_;
   std::map<std::tuple<std::string, std::string, int>, int64_t> requests_;
   std::map<std::string, Histogram> stages_;
+  std::map<std::string, int64_t> webhooks_;
 };
 
 // The route template of a request path, e.g. "/v1/jobs/{id}", for metric labels that do not

@@ -10,6 +10,8 @@
 #include "server/job_runner.h"
 #include "server/metrics.h"
 #include "server/store/job_store.h"
+#include "server/webhooks/webhook_deliverer.h"
+#include "server/webhooks/webhook_signature.h"
 
 namespace p3d::server {
 
@@ -39,7 +41,7 @@ void Server::start() {
   // Enough that no thread waits for a connection: the job threads (workers, heartbeat, janitor)
   // and, serving the API, half the HTTP threads (a request holds one for well under its time).
   const int connections =
-      config_.workers + 2 + (role_ == Role::kWorker ? 0 : config_.http_threads / 2);
+      config_.workers + 3 + (role_ == Role::kWorker ? 0 : config_.http_threads / 2);
   store_ = open_job_store(config_.store, config_.data_dir, connections);
   metrics_ = std::make_unique<Metrics>();
   RunnerOptions options;
@@ -52,6 +54,13 @@ void Server::start() {
   options.exclusive_store = !shared;
   runner_ = std::make_unique<JobRunner>(*store_, job_fn_, options, *metrics_);
   runner_->start();
+  // Every process delivers the outbox, so it drains while any of them lives.
+  if (!config_.webhook_secrets.empty()) {
+    signer_ = std::make_unique<WebhookSigner>(config_.webhook_secrets);
+    deliverer_ = std::make_unique<WebhookDeliverer>(*store_, *signer_, config_.webhook_allow_hosts,
+                                                    runner_->worker_name(), *metrics_);
+    deliverer_->start();
+  }
 
   http_ = std::make_unique<httplib::Server>();
   const size_t threads = size_t(config_.http_threads);
@@ -86,6 +95,7 @@ void Server::start() {
   }
   if (port_ <= 0) {
     runner_->shutdown(std::chrono::milliseconds(0));
+    if (deliverer_) deliverer_->stop();
     throw Error(ErrorCode::kUnavailable, "cannot listen on " + host + ":" +
                                              std::to_string(wanted_port) +
                                              " (address in use or not local?)");
@@ -105,6 +115,8 @@ bool Server::shutdown() {
       runner_->shutdown(std::chrono::milliseconds(int64_t(config_.shutdown_grace_s * 1000)));
   if (http_) http_->stop();
   if (http_thread_.joinable()) http_thread_.join();
+  // After the jobs: the "completed" calls of jobs that ended in the grace period go out too.
+  if (deliverer_) deliverer_->stop();
   spdlog::info("stopped");
   return clean;
 }

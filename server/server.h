@@ -22,6 +22,8 @@ namespace p3d::server {
 class JobStore;
 class JobRunner;
 class Metrics;
+class WebhookDeliverer;
+class WebhookSigner;
 struct ApiContext;
 
 enum class Role { kApi, kWorker };
@@ -53,6 +55,8 @@ class Server {
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<Metrics> metrics_;
   std::unique_ptr<JobRunner> runner_;
+  std::unique_ptr<WebhookSigner> signer_;
+  std::unique_ptr<WebhookDeliverer> deliverer_;
   std::unique_ptr<ApiContext> context_;
   std::unique_ptr<httplib::Server> http_;
   std::thread http_thread_;

@@ -1,5 +1,6 @@
 #include "server/store/job_store.h"
 
+#include <algorithm>
 #include <fstream>
 
 #include "proto/error.h"
@@ -84,6 +85,49 @@ void write_file_atomic(const std::filesystem::path& path, const std::string& byt
 std::string interrupted_message(int attempts, int max_attempts) {
   return "the job's worker stopped during attempt " + std::to_string(attempts) + " of " +
          std::to_string(max_attempts) + "; not retried";
+}
+
+JobView job_view(const JobRecord& r) {
+  JobView v;
+  v.id = r.id;
+  v.state = r.state;
+  v.stage = r.stage;
+  v.version = r.version;
+  v.created_ms = r.created_ms;
+  v.started_ms = r.started_ms;
+  v.finished_ms = r.finished_ms;
+  v.attempts = r.attempts;
+  v.params = r.params;
+  v.stage_seconds = r.stage_seconds;
+  v.error = r.error;
+  v.artifacts = r.artifacts;
+  if (r.state == JobState::kSucceeded) v.progress = 1;
+  if (r.state == JobState::kRunning) {
+    v.progress = r.progress;
+    v.cancel_requested = r.cancel_requested;
+    if (!r.live.is_null()) v.live = job_progress_from_json(r.live);
+  }
+  return v;
+}
+
+std::optional<WebhookDelivery> webhook_delivery(const JobRecord& job, const std::string& event) {
+  const auto url = job.params.find("webhook");
+  const auto filter = job.params.find("webhook_events_filter");
+  if (url == job.params.end() || filter == job.params.end() ||
+      std::find(filter->begin(), filter->end(), event) == filter->end()) {
+    return std::nullopt;
+  }
+  WebhookDelivery d;
+  // The job's version names the change, so the id is unique and the same on every attempt.
+  d.id = "msg_" + job.id + "_" + std::to_string(job.version);
+  d.job_id = job.id;
+  d.event = event;
+  d.url = url->get<std::string>();
+  // A queued job is never reported (no event leaves a job queued), so there is no queue position
+  // to add.
+  d.body = job_to_json(job_view(job)).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  d.created_ms = unix_ms_now();
+  return d;
 }
 
 int64_t unix_ms_now() {

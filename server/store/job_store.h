@@ -74,6 +74,25 @@ struct ReclaimedJob {
   bool canceled = false;  // its cancel had been requested: canceled instead of run again
 };
 
+// One webhook call of the outbox: written in the same transaction as the change it reports, so
+// a change is never without its delivery, nor a delivery without its change.
+struct WebhookDelivery {
+  std::string id;  // the webhook-id header: the same for every attempt of one delivery
+  std::string job_id;
+  std::string event;  // kWebhookEvents
+  std::string url;
+  std::string body;   // the job resource as GET /v1/jobs/{id} showed it after the change
+  int attempts = 0;   // this one included
+  int64_t created_ms = 0;
+};
+
+// How an attempt at a delivery went.
+struct WebhookAttempt {
+  enum class Outcome { kDelivered, kRetry, kFailed } outcome = Outcome::kDelivered;
+  int64_t retry_in_ms = 0;  // kRetry: the next attempt is due this long from now
+  std::string error;        // what went wrong, for the record (kRetry, kFailed)
+};
+
 // A counter that waiters block on until it moves: one for "something about a job changed",
 // one for "a job may be waiting to be claimed".
 class ChangeFeed {
@@ -123,11 +142,13 @@ class JobStore {
                      bool* cancel_requested) = 0;
   // Running jobs whose lease lapsed (every running job when `all`: the embedded store's owner
   // restarting) go back to the queue, or fail as "interrupted" after `max_attempts`; those
-  // whose cancel was requested end canceled, with their files.
+  // whose cancel was requested end canceled, with their files. `all` also frees the webhook
+  // deliveries the previous process had claimed.
   virtual std::vector<ReclaimedJob> reclaim(bool all, int max_attempts) = 0;
-  // `live`: the pipeline's report as JSON, for clients (null = none).
+  // `live`: the pipeline's report as JSON, for clients (null = none). `new_output`: the report
+  // shows a new live picture, an "output" event for the job's webhook.
   virtual void set_progress(const std::string& id, const std::string& stage, double progress,
-                            const nlohmann::json& live) = 0;
+                            const nlohmann::json& live, bool new_output) = 0;
   // Back to the queue without counting the attempt (a shutdown cut it short).
   virtual void release(const std::string& id, const std::string& worker) = 0;
   // Ends a running job held by `worker`: publishes the succeeded job's artifacts from its work
@@ -136,9 +157,23 @@ class JobStore {
   // A queued job is canceled at once; a running one gets cancel_requested and its worker,
   // wherever it runs, is told (on_cancel); a finished one is deleted with its files.
   virtual CancelOutcome cancel(const std::string& id) = 0;
-  // Deletes finished jobs that ended before `before_ms`, with their files; one caller at a
-  // time across processes. Returns their ids.
+  // Deletes finished jobs that ended before `before_ms`, with their files, and the webhook
+  // deliveries settled before it; one caller at a time across processes. Returns the jobs' ids.
   virtual std::vector<std::string> expire(int64_t before_ms) = 0;
+
+  // --- the webhook outbox ----------------------------------------------------------------------
+  // Every state change of a job whose params name a webhook adds a delivery for its event when
+  // the job's webhook_events_filter has it: "start" (claim), "output" (set_progress with
+  // new_output), "completed" (finish, cancel of a queued job, reclaim that ends the job).
+  //
+  // Takes up to `max` deliveries that are due for `holder`, attempts + 1, leased for
+  // `lease_ms`: no two callers anywhere hold one delivery at once, and a job's deliveries go
+  // out one at a time in the order of its changes (a later one waits for the earlier ones).
+  virtual std::vector<WebhookDelivery> claim_webhooks(const std::string& holder, int64_t lease_ms,
+                                                      int max) = 0;
+  // Records an attempt of a delivery `holder` claimed: delivered, due again later, or given up.
+  virtual void settle_webhook(const std::string& id, const std::string& holder,
+                              const WebhookAttempt& attempt) = 0;
 
   // --- files -----------------------------------------------------------------------------------
   // Local paths for a claimed job: its inputs (fetched when they live elsewhere), an empty
@@ -158,13 +193,14 @@ class JobStore {
   // --- notifications ---------------------------------------------------------------------------
   ChangeFeed& changes() { return changes_; }  // any job changed, here or in another process
   ChangeFeed& work() { return work_; }        // a job was queued
+  ChangeFeed& webhooks() { return webhooks_; }  // a webhook delivery was added
   // `callback(id)` runs (on a store thread) when a cancel of a running job is requested.
   void on_cancel(std::function<void(const std::string&)> callback);
 
  protected:
   void cancel_requested(const std::string& id);
 
-  ChangeFeed changes_, work_;
+  ChangeFeed changes_, work_, webhooks_;
 
  private:
   std::mutex callback_mutex_;
@@ -188,5 +224,10 @@ std::vector<ArtifactInfo> artifacts_from_json(const nlohmann::json& json);
 void write_file_atomic(const std::filesystem::path& path, const std::string& bytes);
 // The message of a job failed as "interrupted" after its last attempt.
 std::string interrupted_message(int attempts, int max_attempts);
+// What a client sees of a stored job (GET /v1/jobs/{id}), less its queue position.
+JobView job_view(const JobRecord& record);
+// The delivery that `event` of `job` (as the change left it) makes, when the job's webhook
+// asks for that event.
+std::optional<WebhookDelivery> webhook_delivery(const JobRecord& job, const std::string& event);
 
 }  // namespace p3d::server

@@ -49,6 +49,18 @@ const char* const kMigrations[] = {
     " PRIMARY KEY (job_id, kind, name, chunk));"
     // PNG, JPEG and glb hardly compress; uncompressed TOAST lets substring() read a slice.
     "ALTER TABLE job_files ALTER COLUMN data SET STORAGE EXTERNAL;",
+    // 2: the webhook outbox (no foreign key: a delivery outlives a job deleted by retention).
+    "CREATE TABLE webhook_deliveries ("
+    " seq BIGSERIAL PRIMARY KEY, id TEXT NOT NULL UNIQUE, job_id TEXT NOT NULL,"
+    " event TEXT NOT NULL, url TEXT NOT NULL, body TEXT NOT NULL,"
+    " state TEXT NOT NULL DEFAULT 'pending', attempts INTEGER NOT NULL DEFAULT 0,"
+    " due_at TIMESTAMPTZ NOT NULL DEFAULT clock_timestamp(), holder TEXT NOT NULL DEFAULT '',"
+    " lease_until TIMESTAMPTZ, last_error TEXT NOT NULL DEFAULT '', created_ms BIGINT NOT NULL,"
+    " settled_ms BIGINT NOT NULL DEFAULT 0);"
+    "CREATE INDEX webhook_deliveries_pending ON webhook_deliveries(job_id, seq)"
+    " WHERE state = 'pending';"
+    "CREATE INDEX webhook_deliveries_settled ON webhook_deliveries(settled_ms)"
+    " WHERE state <> 'pending';",
 };
 
 JobRecord to_record(const pqxx::row& row) {
@@ -119,6 +131,18 @@ void put_chunks(pqxx::work& tx, const std::string& id, const std::string& kind,
 
 void notify(pqxx::transaction_base& tx, const char* channel, const std::string& payload) {
   tx.exec_params("SELECT pg_notify($1, $2)", std::string(channel), payload);
+}
+
+// Adds the outbox row of `event` when the job's webhook asks for it, inside the transaction of
+// the change; every process's deliverers hear of it at commit.
+void add_webhook(pqxx::work& tx, const JobRecord& job, const std::string& event) {
+  const std::optional<WebhookDelivery> d = webhook_delivery(job, event);
+  if (!d) return;
+  tx.exec_params(
+      "INSERT INTO webhook_deliveries (id, job_id, event, url, body, created_ms)"
+      " VALUES ($1, $2, $3, $4, $5, $6)",
+      d->id, d->job_id, d->event, d->url, d->body, d->created_ms);
+  notify(tx, "p3d_webhooks", d->id);
 }
 
 // The database's own clock decides leases, so hosts whose clocks differ agree on them.
@@ -303,9 +327,11 @@ void PostgresJobStore::listen_loop() {
       Receiver queue(*conn, "p3d_queue", [this](const std::string&) { work_.bump(); });
       Receiver cancels(*conn, "p3d_cancel",
                        [this](const std::string& id) { cancel_requested(id); });
+      Receiver webhooks(*conn, "p3d_webhooks", [this](const std::string&) { webhooks_.bump(); });
       // Whatever happened while we were not listening: let every waiter look again.
       changes_.bump();
       work_.bump();
+      webhooks_.bump();
       while (!stopping_) conn->await_notification(0, 200000);
     } catch (const std::exception& e) {
       if (stopping_) return;
@@ -423,7 +449,10 @@ std::optional<JobRecord> PostgresJobStore::claim(const std::string& worker, int6
             " ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) RETURNING " +
             kColumns,
         worker, unix_ms_now(), lease_ms));
-    if (job) notify(tx, "p3d_changes", job->id);
+    if (job) {
+      add_webhook(tx, *job, "start");
+      notify(tx, "p3d_changes", job->id);
+    }
     tx.commit();
     return job;
   });
@@ -457,15 +486,22 @@ std::vector<ReclaimedJob> PostgresJobStore::reclaim(bool all, int max_attempts) 
       job.failed = !job.canceled && job.attempts >= max_attempts;
       if (job.canceled) {  // the client's DELETE was accepted: it must not run again
         tx.exec_params("DELETE FROM job_files WHERE job_id = $1", job.id);
-        tx.exec_params(
-            "UPDATE jobs SET state = 'canceled', worker = '', progress = 0, finished_ms = $2,"
-            " version = version + 1 WHERE id = $1",
-            job.id, unix_ms_now());
+        add_webhook(tx,
+                    *first_record(tx.exec_params(
+                        "UPDATE jobs SET state = 'canceled', worker = '', progress = 0,"
+                        " finished_ms = $2, version = version + 1 WHERE id = $1 RETURNING " +
+                            std::string(kColumns),
+                        job.id, unix_ms_now())),
+                    "completed");
       } else if (job.failed) {
-        tx.exec_params(
-            "UPDATE jobs SET state = 'failed', error_code = 'interrupted', error_message = $2,"
-            " worker = '', finished_ms = $3, version = version + 1 WHERE id = $1",
-            job.id, interrupted_message(job.attempts, max_attempts), unix_ms_now());
+        add_webhook(tx,
+                    *first_record(tx.exec_params(
+                        "UPDATE jobs SET state = 'failed', error_code = 'interrupted',"
+                        " error_message = $2, worker = '', finished_ms = $3,"
+                        " version = version + 1 WHERE id = $1 RETURNING " +
+                            std::string(kColumns),
+                        job.id, interrupted_message(job.attempts, max_attempts), unix_ms_now())),
+                    "completed");
       } else {
         tx.exec_params(
             "UPDATE jobs SET state = 'queued', stage = '', progress = 0, live = 'null',"
@@ -484,8 +520,22 @@ std::vector<ReclaimedJob> PostgresJobStore::reclaim(bool all, int max_attempts) 
 }
 
 void PostgresJobStore::set_progress(const std::string& id, const std::string& stage,
-                                    double progress, const json& live) {
+                                    double progress, const json& live, bool new_output) {
   pool_->with([&](pqxx::connection& c) {
+    if (new_output) {
+      pqxx::work tx(c);
+      const auto job = first_record(tx.exec_params(
+          "UPDATE jobs SET stage = $2, progress = $3, live = $4, version = version + 1"
+          " WHERE id = $1 AND state = 'running' RETURNING " +
+              std::string(kColumns),
+          id, stage, progress, live.dump()));
+      if (job) {
+        add_webhook(tx, *job, "output");
+        notify(tx, "p3d_changes", id);
+      }
+      tx.commit();
+      return;
+    }
     pqxx::nontransaction q(c);
     q.exec_params(
         "WITH changed AS (UPDATE jobs SET stage = $2, progress = $3, live = $4,"
@@ -532,14 +582,16 @@ bool PostgresJobStore::finish(const std::string& id, const std::string& worker, 
     } else if (f.state == JobState::kCanceled) {
       tx.exec_params("DELETE FROM job_files WHERE job_id = $1", id);
     }
-    tx.exec_params(
+    const auto finished = first_record(tx.exec_params(
         "UPDATE jobs SET state = $2, error_code = NULLIF($3, ''), error_message = NULLIF($4, ''),"
         " stage_seconds = $5, artifacts = $6, finished_ms = $7, worker = '', progress = $8,"
-        " live = 'null', version = version + 1 WHERE id = $1",
+        " live = 'null', version = version + 1 WHERE id = $1 RETURNING " +
+            std::string(kColumns),
         id, std::string(job_state_name(f.state)), f.error ? f.error->code : std::string(),
         f.error ? f.error->message : std::string(), f.stage_seconds.dump(),
         artifacts_to_json(f.artifacts).dump(), unix_ms_now(),
-        f.state == JobState::kSucceeded ? 1.0 : 0.0);
+        f.state == JobState::kSucceeded ? 1.0 : 0.0));
+    add_webhook(tx, *finished, "completed");
     notify(tx, "p3d_changes", id);
     tx.commit();
     return true;
@@ -558,10 +610,13 @@ CancelOutcome PostgresJobStore::cancel(const std::string& id) {
     CancelOutcome outcome;
     if (state == JobState::kQueued) {
       tx.exec_params("DELETE FROM job_files WHERE job_id = $1", id);
-      tx.exec_params(
-          "UPDATE jobs SET state = 'canceled', finished_ms = $2, version = version + 1"
-          " WHERE id = $1",
-          id, unix_ms_now());
+      add_webhook(tx,
+                  *first_record(tx.exec_params(
+                      "UPDATE jobs SET state = 'canceled', finished_ms = $2,"
+                      " version = version + 1 WHERE id = $1 RETURNING " +
+                          std::string(kColumns),
+                      id, unix_ms_now())),
+                  "completed");
       outcome = CancelOutcome::kCanceled;
     } else if (state == JobState::kRunning) {
       tx.exec_params("UPDATE jobs SET cancel_requested = true, version = version + 1 WHERE id = $1",
@@ -592,8 +647,58 @@ std::vector<std::string> PostgresJobStore::expire(int64_t before_ms) {
       ids.push_back(row[0].as<std::string>());
     }
     if (!ids.empty()) notify(tx, "p3d_changes", "");
+    tx.exec_params("DELETE FROM webhook_deliveries WHERE state <> 'pending' AND settled_ms < $1",
+                   before_ms);
     tx.commit();
     return ids;
+  });
+}
+
+std::vector<WebhookDelivery> PostgresJobStore::claim_webhooks(const std::string& holder,
+                                                             int64_t lease_ms, int max) {
+  return pool_->with([&](pqxx::connection& c) {
+    pqxx::work tx(c);
+    // SKIP LOCKED: replicas claiming at once take different rows and never wait on each other;
+    // a row another replica has just leased fails the lease test once its claim commits.
+    const auto rows = tx.exec_params(
+        "UPDATE webhook_deliveries SET attempts = attempts + 1, holder = $1,"
+        " lease_until = clock_timestamp() + $2 * interval '1 millisecond'"
+        " WHERE seq IN (SELECT seq FROM webhook_deliveries d WHERE state = 'pending'"
+        " AND due_at <= clock_timestamp()"
+        " AND (lease_until IS NULL OR lease_until < clock_timestamp())"
+        " AND NOT EXISTS (SELECT 1 FROM webhook_deliveries e WHERE e.job_id = d.job_id"
+        " AND e.state = 'pending' AND e.seq < d.seq)"
+        " ORDER BY seq LIMIT $3 FOR UPDATE SKIP LOCKED)"
+        " RETURNING id, job_id, event, url, body, attempts, created_ms",
+        holder, lease_ms, max);
+    tx.commit();
+    std::vector<WebhookDelivery> out;
+    for (const auto& row : rows) {
+      out.push_back({row[0].as<std::string>(), row[1].as<std::string>(), row[2].as<std::string>(),
+                     row[3].as<std::string>(), row[4].as<std::string>(), row[5].as<int>(),
+                     row[6].as<int64_t>()});
+    }
+    return out;
+  });
+}
+
+void PostgresJobStore::settle_webhook(const std::string& id, const std::string& holder,
+                                      const WebhookAttempt& a) {
+  using Outcome = WebhookAttempt::Outcome;
+  const std::string state = a.outcome == Outcome::kDelivered ? "delivered"
+                            : a.outcome == Outcome::kFailed  ? "failed"
+                                                             : "pending";
+  pool_->with([&](pqxx::connection& c) {
+    pqxx::work tx(c);
+    tx.exec_params(
+        "UPDATE webhook_deliveries SET state = $3, settled_ms = $4, last_error = $5,"
+        " due_at = clock_timestamp() + $6 * interval '1 millisecond', holder = '',"
+        " lease_until = NULL WHERE id = $1 AND holder = $2",
+        id, holder, state, a.outcome == Outcome::kRetry ? int64_t(0) : unix_ms_now(), a.error,
+        a.retry_in_ms);
+    // The job's next delivery may be due now, for any process.
+    if (a.outcome != Outcome::kRetry) notify(tx, "p3d_webhooks", id);
+    tx.commit();
   });
 }
 

@@ -48,11 +48,16 @@ class PostgresJobStore final : public JobStore {
              bool* cancel_requested) override;
   std::vector<ReclaimedJob> reclaim(bool all, int max_attempts) override;
   void set_progress(const std::string& id, const std::string& stage, double progress,
-                    const nlohmann::json& live) override;
+                    const nlohmann::json& live, bool new_output) override;
   void release(const std::string& id, const std::string& worker) override;
   bool finish(const std::string& id, const std::string& worker, const Finish& finish) override;
   CancelOutcome cancel(const std::string& id) override;
   std::vector<std::string> expire(int64_t before_ms) override;
+
+  std::vector<WebhookDelivery> claim_webhooks(const std::string& holder, int64_t lease_ms,
+                                              int max) override;
+  void settle_webhook(const std::string& id, const std::string& holder,
+                      const WebhookAttempt& attempt) override;
 
   WorkPaths prepare_work(const JobRecord& job) override;
   void publish_live_file(const std::string& id, const std::string& name) override;

@@ -46,6 +46,19 @@ const char* const kMigrations[] = {
     "ALTER TABLE jobs ADD COLUMN worker TEXT NOT NULL DEFAULT '';"
     "ALTER TABLE jobs ADD COLUMN lease_until_ms INTEGER NOT NULL DEFAULT 0;"
     "ALTER TABLE jobs ADD COLUMN live TEXT NOT NULL DEFAULT 'null';",
+    // 3: the webhook outbox. No foreign key: a delivery outlives its job when retention deletes
+    // the job before a slow receiver has taken it.
+    "CREATE TABLE webhook_deliveries ("
+    " seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE, job_id TEXT NOT NULL,"
+    " event TEXT NOT NULL, url TEXT NOT NULL, body TEXT NOT NULL,"
+    " state TEXT NOT NULL DEFAULT 'pending', attempts INTEGER NOT NULL DEFAULT 0,"
+    " due_ms INTEGER NOT NULL, holder TEXT NOT NULL DEFAULT '',"
+    " lease_until_ms INTEGER NOT NULL DEFAULT 0, last_error TEXT NOT NULL DEFAULT '',"
+    " created_ms INTEGER NOT NULL, settled_ms INTEGER NOT NULL DEFAULT 0);"
+    "CREATE INDEX webhook_deliveries_pending ON webhook_deliveries(job_id, seq)"
+    " WHERE state = 'pending';"
+    "CREATE INDEX webhook_deliveries_settled ON webhook_deliveries(settled_ms)"
+    " WHERE state <> 'pending';",
 };
 
 // A prepared statement with positional binds; finalised on scope exit.
@@ -140,6 +153,37 @@ std::optional<JobRecord> query_one(sqlite3* db, const std::string& where,
   auto found = query(db, where + " LIMIT 1", binds);
   if (found.empty()) return std::nullopt;
   return found.front();
+}
+
+// BEGIN IMMEDIATE on the writer connection; rolled back unless committed (an exception, or an
+// early return that changed nothing).
+class Transaction {
+ public:
+  explicit Transaction(sqlite3* db) : db_(db) { exec(db_, "BEGIN IMMEDIATE"); }
+  ~Transaction() {
+    if (db_) sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+  }
+  Transaction(const Transaction&) = delete;
+  Transaction& operator=(const Transaction&) = delete;
+  void commit() {
+    exec(db_, "COMMIT");
+    db_ = nullptr;
+  }
+
+ private:
+  sqlite3* db_;
+};
+
+// Adds the outbox row of `event` when the job's webhook asks for it; true when it did. Called
+// inside the transaction of the change.
+bool add_webhook(sqlite3* db, const JobRecord& job, const std::string& event) {
+  const std::optional<WebhookDelivery> d = webhook_delivery(job, event);
+  if (!d) return false;
+  run(db,
+      "INSERT INTO webhook_deliveries (id, job_id, event, url, body, due_ms, created_ms)"
+      " VALUES (?, ?, ?, ?, ?, ?, ?)",
+      {d->id, d->job_id, d->event, d->url, d->body, d->created_ms, d->created_ms});
+  return true;
 }
 
 Value text_or_null(const std::optional<std::string>& text) {
@@ -334,8 +378,10 @@ void SqliteJobStore::check_writable() {
 
 std::optional<JobRecord> SqliteJobStore::claim(const std::string& worker, int64_t lease_ms) {
   std::optional<JobRecord> job;
+  bool webhook = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    Transaction tx(db_);
     job = query_one(db_, "WHERE state = 'queued' ORDER BY seq", {});
     if (!job) return std::nullopt;
     const int64_t now = unix_ms_now();
@@ -346,8 +392,11 @@ std::optional<JobRecord> SqliteJobStore::claim(const std::string& worker, int64_
         " version = version + 1 WHERE id = ?",
         {now, worker, now + lease_ms, job->id});
     job = query_one(db_, "WHERE id = ?", {job->id});
+    webhook = add_webhook(db_, *job, "start");
+    tx.commit();
   }
   changes_.bump();
+  if (webhook) webhooks_.bump();
   return job;
 }
 
@@ -364,8 +413,16 @@ bool SqliteJobStore::renew(const std::string& id, const std::string& worker, int
 
 std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
   std::vector<ReclaimedJob> out;
+  bool webhook = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    Transaction tx(db_);
+    if (all) {
+      run(db_,
+          "UPDATE webhook_deliveries SET holder = '', lease_until_ms = 0"
+          " WHERE state = 'pending' AND holder <> ''",
+          {});
+    }
     const auto lapsed = all ? query(db_, "WHERE state = 'running' ORDER BY seq", {})
                             : query(db_,
                                     "WHERE state = 'running' AND lease_until_ms < ?"
@@ -393,23 +450,35 @@ std::vector<ReclaimedJob> SqliteJobStore::reclaim(bool all, int max_attempts) {
             " WHERE id = ?",
             {job.id});
       }
+      if (failed || job.cancel_requested) {
+        webhook |= add_webhook(db_, *query_one(db_, "WHERE id = ?", {job.id}), "completed");
+      }
       out.push_back({job.id, job.attempts, failed, job.cancel_requested});
     }
+    tx.commit();
   }
   if (!out.empty()) changes_.bump(), work_.bump();
+  if (webhook) webhooks_.bump();
   return out;
 }
 
 void SqliteJobStore::set_progress(const std::string& id, const std::string& stage, double progress,
-                                  const json& live) {
+                                  const json& live, bool new_output) {
+  bool webhook = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    Transaction tx(db_);
     run(db_,
         "UPDATE jobs SET stage = ?, progress = ?, live = ?, version = version + 1"
         " WHERE id = ? AND state = 'running'",
         {stage, progress, live.dump(), id});
+    if (new_output && sqlite3_changes(db_) > 0) {
+      webhook = add_webhook(db_, *query_one(db_, "WHERE id = ?", {id}), "output");
+    }
+    tx.commit();
   }
   changes_.bump();
+  if (webhook) webhooks_.bump();
 }
 
 void SqliteJobStore::release(const std::string& id, const std::string& worker) {
@@ -428,8 +497,10 @@ void SqliteJobStore::release(const std::string& id, const std::string& worker) {
 }
 
 bool SqliteJobStore::finish(const std::string& id, const std::string& worker, const Finish& f) {
+  bool webhook = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    Transaction tx(db_);
     if (!query_one(db_, "WHERE id = ? AND state = 'running' AND worker = ?", {id, worker})) {
       return false;
     }
@@ -454,15 +525,20 @@ bool SqliteJobStore::finish(const std::string& id, const std::string& worker, co
          text_or_null(f.error ? std::optional(f.error->message) : std::nullopt),
          f.stage_seconds.dump(), artifacts_to_json(f.artifacts).dump(), unix_ms_now(),
          f.state == JobState::kSucceeded ? 1.0 : 0.0, id});
+    webhook = add_webhook(db_, *query_one(db_, "WHERE id = ?", {id}), "completed");
+    tx.commit();
   }
   changes_.bump();
+  if (webhook) webhooks_.bump();
   return true;
 }
 
 CancelOutcome SqliteJobStore::cancel(const std::string& id) {
   CancelOutcome outcome;
+  bool webhook = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    Transaction tx(db_);
     const auto job = query_one(db_, "WHERE id = ?", {id});
     if (!job) return CancelOutcome::kNotFound;
     if (job->state == JobState::kQueued) {
@@ -471,6 +547,7 @@ CancelOutcome SqliteJobStore::cancel(const std::string& id) {
           "UPDATE jobs SET state = 'canceled', finished_ms = ?, version = version + 1"
           " WHERE id = ?",
           {unix_ms_now(), id});
+      webhook = add_webhook(db_, *query_one(db_, "WHERE id = ?", {id}), "completed");
       outcome = CancelOutcome::kCanceled;
     } else if (job->state == JobState::kRunning) {
       run(db_, "UPDATE jobs SET cancel_requested = 1, version = version + 1 WHERE id = ?", {id});
@@ -480,8 +557,10 @@ CancelOutcome SqliteJobStore::cancel(const std::string& id) {
       run(db_, "DELETE FROM jobs WHERE id = ?", {id});
       outcome = CancelOutcome::kDeleted;
     }
+    tx.commit();
   }
   changes_.bump();
+  if (webhook) webhooks_.bump();
   if (outcome == CancelOutcome::kCancelRequested) cancel_requested(id);
   return outcome;
 }
@@ -499,9 +578,61 @@ std::vector<std::string> SqliteJobStore::expire(int64_t before_ms) {
       remove_job_files(id);
       run(db_, "DELETE FROM jobs WHERE id = ?", {id});
     }
+    run(db_, "DELETE FROM webhook_deliveries WHERE state <> 'pending' AND settled_ms < ?",
+        {before_ms});
   }
   if (!ids.empty()) changes_.bump();
   return ids;
+}
+
+std::vector<WebhookDelivery> SqliteJobStore::claim_webhooks(const std::string& holder,
+                                                           int64_t lease_ms, int max) {
+  std::vector<WebhookDelivery> out;
+  std::lock_guard<std::mutex> lock(mutex_);
+  Transaction tx(db_);
+  const int64_t now = unix_ms_now();
+  std::vector<int64_t> seqs;
+  {
+    Statement st(db_,
+                 "SELECT seq, id, job_id, event, url, body, attempts, created_ms"
+                 " FROM webhook_deliveries d WHERE state = 'pending' AND due_ms <= ?1"
+                 " AND lease_until_ms < ?1 AND NOT EXISTS (SELECT 1 FROM webhook_deliveries e"
+                 " WHERE e.job_id = d.job_id AND e.state = 'pending' AND e.seq < d.seq)"
+                 " ORDER BY seq LIMIT ?2",
+                 {now, int64_t(max)});
+    while (st.step()) {
+      seqs.push_back(st.integer(0));
+      out.push_back({st.text(1), st.text(2), st.text(3), st.text(4), st.text(5),
+                     int(st.integer(6)) + 1, st.integer(7)});
+    }
+  }
+  for (const int64_t seq : seqs) {
+    run(db_,
+        "UPDATE webhook_deliveries SET attempts = attempts + 1, holder = ?, lease_until_ms = ?"
+        " WHERE seq = ?",
+        {holder, now + lease_ms, seq});
+  }
+  tx.commit();
+  return out;
+}
+
+void SqliteJobStore::settle_webhook(const std::string& id, const std::string& holder,
+                                    const WebhookAttempt& a) {
+  using Outcome = WebhookAttempt::Outcome;
+  const int64_t now = unix_ms_now();
+  const std::string state = a.outcome == Outcome::kDelivered ? "delivered"
+                            : a.outcome == Outcome::kFailed  ? "failed"
+                                                             : "pending";
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    run(db_,
+        "UPDATE webhook_deliveries SET state = ?, due_ms = ?, settled_ms = ?, last_error = ?,"
+        " holder = '', lease_until_ms = 0 WHERE id = ? AND holder = ?",
+        {state, now + a.retry_in_ms, a.outcome == Outcome::kRetry ? int64_t(0) : now, a.error, id,
+         holder});
+  }
+  // The job's next delivery may be due now.
+  if (a.outcome != Outcome::kRetry) webhooks_.bump();
 }
 
 WorkPaths SqliteJobStore::prepare_work(const JobRecord& job) {
