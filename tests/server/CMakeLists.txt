@@ -48,3 +48,14 @@ add_dependencies(p3d_cluster_test portrait3d)
 p3d_add_test(p3d_web_app_test SANITIZE
   SOURCES web_app_test.cc
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
+
+# Webhooks (signed calls checked by the npm standardwebhooks reference in a Node receiver) and
+# Prefer: wait, in both store modes. Without node the receiver cannot run and the cases skip.
+set(p3d_webhook_node "")
+if(P3D_NODE)
+  set(p3d_webhook_node ${P3D_NODE})
+endif()
+p3d_add_test(p3d_webhook_test POSTGRES
+  SOURCES webhook_test.cc
+  LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
+target_compile_definitions(p3d_webhook_test PRIVATE P3D_NODE="${p3d_webhook_node}")
