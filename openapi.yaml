@@ -15,6 +15,33 @@ info:
     job is visible only to the key that created it (others get 404).
 servers:
   - url: http://127.0.0.1:8080
+webhooks:
+  jobEvent:
+    post:
+      summary: A job's event, sent to the job's `webhook`
+      description: |
+        Sent for each event of the job's `webhook_events_filter`, at least once: a call is
+        retried until the receiver answers 2xx (exponential backoff with jitter, 1 s doubling
+        to 10 min, for about an hour, then given up), so a receiver may see one event twice
+        (same `webhook-id`). A job's calls come one at a time, in the order of its changes.
+        Redirects are not followed; an answer must come within 10 s, and at most 4 KiB of it
+        is read. Signed per the Standard Webhooks specification with each `--webhook-secret`:
+        `webhook-signature` is `v1,` + base64(HMAC-SHA256(key, id + "." + timestamp + "." +
+        body)) where key is the base64-decoded secret after `whsec_`; several secrets give
+        several space-separated signatures. Reject a call whose timestamp is more than 5
+        minutes off (any Standard Webhooks library does).
+      parameters:
+        - {name: webhook-id, in: header, required: true, description: 'The event; the same on every attempt.', schema: {type: string}}
+        - {name: webhook-timestamp, in: header, required: true, description: Unix seconds of this attempt., schema: {type: string, pattern: '^[0-9]+$'}}
+        - {name: webhook-signature, in: header, required: true, schema: {type: string, pattern: '^v1,[A-Za-z0-9+/=]+( v1,[A-Za-z0-9+/=]+)*$'}}
+      requestBody:
+        required: true
+        description: The job as `GET /v1/jobs/{id}` returned it right after the event.
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/Job'}
+      responses:
+        '200': {description: Any 2xx ends the delivery; anything else is retried.}
 security:
   - {}
   - bearer: []
@@ -61,12 +88,24 @@ paths:
       description: |
         Images are identified from their bytes (JPEG, PNG or WebP), never from the file name
         or the declared type. The pixel count is checked from the header before decoding.
+
+        With `Prefer: wait=N` (RFC 7240, N seconds, at most 60) the request waits for the job:
+        `201` with the ended job (succeeded, failed or canceled) when it ends within N seconds,
+        else the usual `202` with the job as it is then. Both carry `Preference-Applied:
+        wait=N` (N cut to 60). While half of the server's HTTP threads are already waiting the
+        preference is not applied and the answer comes at once. A malformed preference is
+        ignored.
       parameters:
         - name: Idempotency-Key
           in: header
           required: false
           description: A retried POST with the same key (and API key) returns the same job.
           schema: {type: string, minLength: 1, maxLength: 255, pattern: '^[\x21-\x7e]+$'}
+        - name: Prefer
+          in: header
+          required: false
+          description: '`wait=N`: answer when the job ends, waiting at most N seconds (N <= 60).'
+          schema: {type: string, examples: ['wait=30']}
       requestBody:
         required: true
         content:
@@ -81,10 +120,20 @@ paths:
             encoding:
               params: {contentType: application/json}
       responses:
+        '201':
+          description: 'Prefer: wait=N and the job ended within N seconds: the ended job.'
+          headers:
+            Location: {description: The job's URL., required: true, schema: {type: string}}
+            Preference-Applied: {description: The wait that was applied., required: true, schema: {type: string, pattern: '^wait=[0-9]+$'}}
+            Idempotent-Replayed: {description: '"true" when an earlier job was returned.', schema: {type: string, const: 'true'}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
         '202':
           description: Accepted (or, with a reused Idempotency-Key, the earlier job).
           headers:
             Location: {description: The job's URL., required: true, schema: {type: string}}
+            Preference-Applied: {description: 'With Prefer: wait=N, the wait that was applied (the job had not ended by then).', schema: {type: string, pattern: '^wait=[0-9]+$'}}
             Idempotent-Replayed: {description: '"true" when an earlier job was returned.', schema: {type: string, const: 'true'}}
           content:
             application/json:
@@ -365,6 +414,26 @@ components:
         style_landmarks: {$ref: '#/components/schemas/Landmarks68'}
         content_box: {$ref: '#/components/schemas/Box'}
         style_box: {$ref: '#/components/schemas/Box'}
+        webhook:
+          type: string
+          format: uri
+          maxLength: 2000
+          description: |
+            An http:// or https:// URL the service POSTs the job resource to on the events of
+            `webhook_events_filter` (see `webhooks` below). Refused (422, `field` webhook) when
+            the server has no `--webhook-secret`, and when the host is or resolves to a
+            loopback, private, link-local or metadata address and is not in
+            `--webhook-allow-hosts`. No user:password part, no fragment.
+        webhook_events_filter:
+          type: array
+          minItems: 1
+          uniqueItems: true
+          items: {type: string, enum: [start, output, completed]}
+          default: [output, completed]
+          description: |
+            Which events call the webhook (needs `webhook`): `start` when a worker starts the
+            job, `output` on each new live picture, `completed` when it succeeds, fails or is
+            canceled. Shown in the job in this order, without repeats.
     Artifact:
       type: object
       additionalProperties: false

@@ -48,6 +48,30 @@ TEST(JobParamsTest, RefusalsNameTheField) {
   EXPECT_EQ(refusal(json::array()), "params: must be a JSON object");
 }
 
+TEST(JobParamsTest, WebhookAndItsEventsFilter) {
+  const json normal = job_params_to_json(parse_job_params(
+      {{"webhook", "https://hooks.example/p3d?k=1"},
+       {"webhook_events_filter", {"completed", "start", "completed"}}}));
+  EXPECT_EQ(normal["webhook"], "https://hooks.example/p3d?k=1");
+  EXPECT_EQ(normal["webhook_events_filter"], json({"start", "completed"}));  // ordered, once
+  EXPECT_EQ(job_params_to_json(parse_job_params(normal)), normal);
+  // Replicate's default: new outputs and the end.
+  EXPECT_EQ(job_params_to_json(parse_job_params({{"webhook", "http://h.example/"}}))
+                ["webhook_events_filter"],
+            json({"output", "completed"}));
+  EXPECT_FALSE(job_params_to_json(JobParams{}).contains("webhook"));
+  EXPECT_EQ(refusal({{"webhook", 5}}), "webhook: must be an http:// or https:// URL");
+  EXPECT_EQ(refusal({{"webhook", "file:///etc/passwd"}}),
+            "webhook: must be an http:// or https:// URL");
+  EXPECT_EQ(refusal({{"webhook", "http://u:p@h.example/"}}),
+            "webhook: must not carry a user or password");
+  EXPECT_EQ(refusal({{"webhook_events_filter", {"start"}}}), "webhook_events_filter: needs a webhook");
+  EXPECT_EQ(refusal({{"webhook", "http://h.example/"}, {"webhook_events_filter", {"logs"}}}),
+            "webhook_events_filter: must hold only start, output, completed");
+  EXPECT_EQ(refusal({{"webhook", "http://h.example/"}, {"webhook_events_filter", json::array()}}),
+            "webhook_events_filter: must be a non-empty array of start, output, completed");
+}
+
 // Found by fuzz_job_params: {"": 4} was refused as ": unknown parameter", naming no field.
 TEST(JobParamsTest, KeysThatCannotNameAFieldAreQuoted) {
   EXPECT_EQ(refusal({{"", 4}}), "params: unknown parameter \"\"");

@@ -83,6 +83,71 @@ bool eventually(Fn fn, milliseconds timeout = milliseconds(10000)) {
   return fn();
 }
 
+JobRecord webhook_job(const std::string& id, const nlohmann::json& events) {
+  JobRecord job = new_job(id);
+  job.params = {{"webhook", "http://127.0.0.1:9/hook"}, {"webhook_events_filter", events}};
+  return job;
+}
+
+// The outbox of `a` and `b` (two processes of one store, or the same embedded store twice): a
+// delivery per event the filter asks for, written by the change itself; a job's deliveries one
+// at a time in order; a claimed one held by its claimer until settled or its lease lapses.
+void exercise_webhook_outbox(JobStore& a, JobStore& b) {
+  JobRecord job = webhook_job("job-hook", {"start", "output", "completed"});
+  ASSERT_EQ(a.insert(job, kInputs, 8), InsertOutcome::kInserted);
+  EXPECT_TRUE(a.claim_webhooks("A", 60000, 10).empty()) << "a queued job reports nothing";
+  const uint64_t seen = b.webhooks().count();
+  ASSERT_TRUE(a.claim("worker", 60000));
+  EXPECT_TRUE(eventually([&] { return b.webhooks().count() != seen; })) << "b hears of it";
+  auto start = b.claim_webhooks("B", 60000, 10);
+  ASSERT_EQ(start.size(), 1u);
+  EXPECT_EQ(start[0].event, "start");
+  EXPECT_EQ(start[0].attempts, 1);
+  EXPECT_EQ(start[0].url, "http://127.0.0.1:9/hook");
+  EXPECT_EQ(nlohmann::json::parse(start[0].body)["state"], "running");
+  EXPECT_TRUE(a.claim_webhooks("A", 60000, 10).empty()) << "held by B";
+  a.set_progress("job-hook", "texture", 0.5, nlohmann::json{{"pictures_written", 1}}, false);
+  a.set_progress("job-hook", "texture", 0.6, nlohmann::json{{"pictures_written", 2}}, true);
+  EXPECT_TRUE(a.claim_webhooks("A", 60000, 10).empty()) << "output waits for start";
+  b.settle_webhook(start[0].id, "B", {WebhookAttempt::Outcome::kRetry, 0, "HTTP 500"});
+  auto again = a.claim_webhooks("A", 60000, 10);
+  ASSERT_EQ(again.size(), 1u) << "start again, still before output";
+  EXPECT_EQ(again[0].id, start[0].id);
+  EXPECT_EQ(again[0].attempts, 2);
+  a.settle_webhook(again[0].id, "A", {WebhookAttempt::Outcome::kDelivered, 0, ""});
+  Finish done;
+  ASSERT_TRUE(a.finish("job-hook", "worker", done));
+  auto output = b.claim_webhooks("B", 1, 10);  // a lease of 1 ms: it lapses at once
+  ASSERT_EQ(output.size(), 1u);
+  EXPECT_EQ(output[0].event, "output");
+  EXPECT_EQ(nlohmann::json::parse(output[0].body)["live"]["pictures_written"], 2);
+  std::this_thread::sleep_for(milliseconds(20));
+  auto taken_over = a.claim_webhooks("A", 60000, 10);
+  ASSERT_EQ(taken_over.size(), 1u) << "B's lease lapsed";
+  EXPECT_EQ(taken_over[0].id, output[0].id);
+  b.settle_webhook(output[0].id, "B", {WebhookAttempt::Outcome::kDelivered, 0, ""});
+  EXPECT_TRUE(b.claim_webhooks("B", 60000, 10).empty()) << "B's late record does not count";
+  a.settle_webhook(output[0].id, "A", {WebhookAttempt::Outcome::kDelivered, 0, ""});
+  auto completed = b.claim_webhooks("B", 60000, 10);
+  ASSERT_EQ(completed.size(), 1u);
+  EXPECT_EQ(completed[0].event, "completed");
+  EXPECT_EQ(nlohmann::json::parse(completed[0].body)["state"], "succeeded");
+  b.settle_webhook(completed[0].id, "B", {WebhookAttempt::Outcome::kRetry, 60000, "HTTP 500"});
+  EXPECT_TRUE(a.claim_webhooks("A", 60000, 10).empty()) << "due in a minute";
+
+  // A job whose filter leaves an event out gets no delivery for it; a canceled queued job
+  // reports its end.
+  JobRecord quiet = webhook_job("job-quiet", {"completed"});
+  ASSERT_EQ(a.insert(quiet, kInputs, 8), InsertOutcome::kInserted);
+  EXPECT_EQ(b.cancel("job-quiet"), CancelOutcome::kCanceled);
+  auto canceled = a.claim_webhooks("A", 60000, 10);
+  ASSERT_EQ(canceled.size(), 1u);
+  EXPECT_EQ(nlohmann::json::parse(canceled[0].body)["state"], "canceled");
+  a.settle_webhook(canceled[0].id, "A", {WebhookAttempt::Outcome::kFailed, 0, "refused"});
+  // Retention's queries run over the outbox too.
+  EXPECT_EQ(a.expire(unix_ms_now() + 1000).size(), 2u);
+}
+
 class PostgresStoreTest : public ::testing::Test {
  protected:
   std::unique_ptr<PostgresJobStore> open(int connections = 4) {
@@ -97,9 +162,9 @@ TEST_F(PostgresStoreTest, SchemaIsCreatedOnceWhenProcessesStartTogether) {
   std::vector<std::thread> threads;
   for (auto& store : stores) threads.emplace_back([&] { store = open(); });
   for (auto& t : threads) t.join();
-  for (auto& store : stores) EXPECT_EQ(store->schema_version(), 1);
+  for (auto& store : stores) EXPECT_EQ(store->schema_version(), 2);
   stores.clear();
-  EXPECT_EQ(open()->schema_version(), 1);  // reopened: nothing applied twice
+  EXPECT_EQ(open()->schema_version(), 2);  // reopened: nothing applied twice
 }
 
 // Opened on demand under load, each new connection stalled the requests queued behind it.
@@ -280,7 +345,7 @@ TEST_F(PostgresStoreTest, ChangesAndNewJobsReachEveryStore) {
   ASSERT_TRUE(a->claim("worker-a", 10000));
   const uint64_t before_progress = b->changes().wait(changes, milliseconds(3000));
   EXPECT_NE(before_progress, changes);
-  a->set_progress("job-feed", "texture", 0.5, nlohmann::json{{"step", 3}});
+  a->set_progress("job-feed", "texture", 0.5, nlohmann::json{{"step", 3}}, false);
   EXPECT_NE(b->changes().wait(before_progress, milliseconds(3000)), before_progress);
   const JobRecord seen = *b->get("job-feed");
   EXPECT_EQ(seen.stage, "texture");
@@ -380,6 +445,62 @@ TEST_F(PostgresStoreTest, OneJanitorExpiresEachJobOnce) {
 
 // A database written by the first release (no migrations table, no lease columns) is upgraded
 // in place and its jobs read back.
+TEST_F(PostgresStoreTest, WebhookOutboxAcrossReplicas) {
+  auto a = open(), b = open();
+  exercise_webhook_outbox(*a, *b);
+}
+
+// 40 deliveries due at once, 8 replicas claiming them together: each is claimed exactly once.
+TEST_F(PostgresStoreTest, EightReplicasNeverClaimADeliveryTwice) {
+  auto setup = open();
+  for (int i = 0; i < 40; ++i) {
+    JobRecord job = webhook_job("job-" + std::to_string(i), {"completed"});
+    ASSERT_EQ(setup->insert(job, kInputs, 100), InsertOutcome::kInserted);
+    ASSERT_EQ(setup->cancel(job.id), CancelOutcome::kCanceled);
+  }
+  std::mutex mutex;
+  std::multiset<std::string> claimed;
+  std::vector<std::thread> threads;
+  for (int r = 0; r < 8; ++r) {
+    threads.emplace_back([&, r] {
+      auto store = open(1);
+      for (;;) {
+        const auto got = store->claim_webhooks("replica-" + std::to_string(r), 60000, 2);
+        if (got.empty()) return;
+        std::lock_guard<std::mutex> lock(mutex);
+        for (const WebhookDelivery& d : got) claimed.insert(d.id);
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(claimed.size(), 40u);
+  EXPECT_EQ(std::set<std::string>(claimed.begin(), claimed.end()).size(), 40u);
+}
+
+TEST(SqliteStoreTest, WebhookOutbox) {
+  TempDir dir;
+  SqliteJobStore store(dir.path);
+  exercise_webhook_outbox(store, store);
+}
+
+// The embedded store's next process takes up the deliveries its killed predecessor held.
+TEST(SqliteStoreTest, ARestartFreesClaimedDeliveries) {
+  TempDir dir;
+  {
+    SqliteJobStore store(dir.path);
+    JobRecord job = webhook_job("job-hook", {"completed"});
+    ASSERT_EQ(store.insert(job, kInputs, 8), InsertOutcome::kInserted);
+    ASSERT_EQ(store.cancel("job-hook"), CancelOutcome::kCanceled);
+    ASSERT_EQ(store.claim_webhooks("dead", 3600000, 10).size(), 1u);
+  }
+  SqliteJobStore store(dir.path);
+  EXPECT_TRUE(store.claim_webhooks("next", 60000, 10).empty()) << "still leased";
+  store.reclaim(true, 2);
+  const auto freed = store.claim_webhooks("next", 60000, 10);
+  ASSERT_EQ(freed.size(), 1u);
+  EXPECT_EQ(freed[0].attempts, 2);
+}
+
 TEST(SqliteStoreTest, UpgradesADatabaseOfTheFirstRelease) {
   TempDir dir;
   sqlite3* db = nullptr;
@@ -400,7 +521,7 @@ TEST(SqliteStoreTest, UpgradesADatabaseOfTheFirstRelease) {
   sqlite3_close(db);
   fs::create_directories(dir.path / "jobs" / "old" / "input");  // its files survive the upgrade
   SqliteJobStore store(dir.path);
-  EXPECT_EQ(store.schema_version(), 2);
+  EXPECT_EQ(store.schema_version(), 3);
   const auto job = store.get("old");
   ASSERT_TRUE(job);
   EXPECT_EQ(job->state, JobState::kQueued);
