@@ -21,10 +21,9 @@ std::string lower(std::string text) {
 }
 
 bool is_host_name(const std::string& host) {
-  return !host.empty() && host.size() <= 253 &&
-         std::all_of(host.begin(), host.end(), [](char c) {
-           return std::isalnum(uint8_t(c)) || c == '-' || c == '.';
-         });
+  return !host.empty() && host.size() <= 253 && std::all_of(host.begin(), host.end(), [](char c) {
+    return std::isalnum(uint8_t(c)) || c == '-' || c == '.';
+  });
 }
 
 }  // namespace
@@ -67,9 +66,9 @@ HttpUrl parse_http_url(const std::string& text, const std::string& field) {
   }
   url.port = url.scheme == "https" ? 443 : 80;
   if (has_port) {
-    const bool digits = !port.empty() && port.size() <= 5 &&
-                        std::all_of(port.begin(), port.end(),
-                                    [](char c) { return std::isdigit(uint8_t(c)); });
+    const bool digits =
+        !port.empty() && port.size() <= 5 &&
+        std::all_of(port.begin(), port.end(), [](char c) { return std::isdigit(uint8_t(c)); });
     if (!digits || std::stoi(port) < 1 || std::stoi(port) > 65535) {
       bad(field, "has a port outside [1, 65535]");
     }

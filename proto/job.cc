@@ -66,8 +66,8 @@ json landmarks_to_json(const Landmarks68& points) {
 // At namespace scope, not function-local: worker threads parse params, and a function-local
 // static built after them would be destroyed before them at exit (ASan saw exactly that).
 const std::set<std::string> kKnownParams = {
-    "preset",      "seed",      "style_weight", "content_weight",    "geometry_scale",
-    "iterations",  "view_size", "texture_size", "content_landmarks", "style_landmarks",
+    "preset",      "seed",      "style_weight", "content_weight",       "geometry_scale",
+    "iterations",  "view_size", "texture_size", "content_landmarks",    "style_landmarks",
     "content_box", "style_box", "webhook",      "webhook_events_filter"};
 
 const char* const kPresets[] = {"fast", "default", "high"};
@@ -75,7 +75,8 @@ const char* const kPresets[] = {"fast", "default", "high"};
 // The filter in kWebhookEvents order without repeats, so the normal form is a fixed point.
 std::vector<std::string> events_filter_from(const json& j) {
   const std::string field = "webhook_events_filter";
-  if (!j.is_array() || j.empty()) bad(field, "must be a non-empty array of start, output, completed");
+  if (!j.is_array() || j.empty())
+    bad(field, "must be a non-empty array of start, output, completed");
   for (const json& item : j) {
     if (std::find(std::begin(kWebhookEvents), std::end(kWebhookEvents), item) ==
         std::end(kWebhookEvents)) {

@@ -142,8 +142,9 @@ std::optional<int> preferred_wait(const Request& req) {
       if (value.size() >= 2 && value.front() == '"' && value.back() == '"') {
         value = value.substr(1, value.size() - 2);
       }
-      if (value.empty() || value.size() > 9 ||
-          !std::all_of(value.begin(), value.end(), [](char c) { return std::isdigit(uint8_t(c)); })) {
+      if (value.empty() || value.size() > 9 || !std::all_of(value.begin(), value.end(), [](char c) {
+            return std::isdigit(uint8_t(c));
+          })) {
         continue;
       }
       return std::min(std::stoi(value), kMaxWaitSeconds);
@@ -166,8 +167,8 @@ JobView wait_for_end(ApiContext& ctx, JobView job, const std::optional<std::stri
       return job;
     }
     seen = ctx.runner.wait_for_change(
-        seen, std::chrono::duration_cast<std::chrono::milliseconds>(left) +
-                  std::chrono::milliseconds(1));
+        seen,
+        std::chrono::duration_cast<std::chrono::milliseconds>(left) + std::chrono::milliseconds(1));
   }
 }
 

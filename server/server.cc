@@ -38,10 +38,11 @@ void Server::start() {
         "--workers 0 with the embedded store: jobs are queued but nothing runs them "
         "until a serve with workers opens this data dir");
   }
-  // Enough that no thread waits for a connection: the job threads (workers, heartbeat, janitor)
-  // and, serving the API, half the HTTP threads (a request holds one for well under its time).
+  // Enough that no thread waits for a connection: the job threads (workers, heartbeat, janitor),
+  // the two webhook senders and, serving the API, half the HTTP threads (a request holds one for
+  // well under its time).
   const int connections =
-      config_.workers + 3 + (role_ == Role::kWorker ? 0 : config_.http_threads / 2);
+      config_.workers + 4 + (role_ == Role::kWorker ? 0 : config_.http_threads / 2);
   store_ = open_job_store(config_.store, config_.data_dir, connections);
   metrics_ = std::make_unique<Metrics>();
   RunnerOptions options;

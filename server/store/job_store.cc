@@ -125,7 +125,8 @@ std::optional<WebhookDelivery> webhook_delivery(const JobRecord& job, const std:
   d.url = url->get<std::string>();
   // A queued job is never reported (no event leaves a job queued), so there is no queue position
   // to add.
-  d.body = job_to_json(job_view(job)).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  d.body =
+      job_to_json(job_view(job)).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   d.created_ms = unix_ms_now();
   return d;
 }

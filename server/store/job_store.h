@@ -81,8 +81,8 @@ struct WebhookDelivery {
   std::string job_id;
   std::string event;  // kWebhookEvents
   std::string url;
-  std::string body;   // the job resource as GET /v1/jobs/{id} showed it after the change
-  int attempts = 0;   // this one included
+  std::string body;  // the job resource as GET /v1/jobs/{id} showed it after the change
+  int attempts = 0;  // this one included
   int64_t created_ms = 0;
 };
 
@@ -191,8 +191,8 @@ class JobStore {
                             const std::function<bool(const char*, size_t)>& sink) = 0;
 
   // --- notifications ---------------------------------------------------------------------------
-  ChangeFeed& changes() { return changes_; }  // any job changed, here or in another process
-  ChangeFeed& work() { return work_; }        // a job was queued
+  ChangeFeed& changes() { return changes_; }    // any job changed, here or in another process
+  ChangeFeed& work() { return work_; }          // a job was queued
   ChangeFeed& webhooks() { return webhooks_; }  // a webhook delivery was added
   // `callback(id)` runs (on a store thread) when a cancel of a running job is requested.
   void on_cancel(std::function<void(const std::string&)> callback);

@@ -610,13 +610,13 @@ CancelOutcome PostgresJobStore::cancel(const std::string& id) {
     CancelOutcome outcome;
     if (state == JobState::kQueued) {
       tx.exec_params("DELETE FROM job_files WHERE job_id = $1", id);
-      add_webhook(tx,
-                  *first_record(tx.exec_params(
-                      "UPDATE jobs SET state = 'canceled', finished_ms = $2,"
-                      " version = version + 1 WHERE id = $1 RETURNING " +
-                          std::string(kColumns),
-                      id, unix_ms_now())),
-                  "completed");
+      add_webhook(
+          tx,
+          *first_record(tx.exec_params("UPDATE jobs SET state = 'canceled', finished_ms = $2,"
+                                       " version = version + 1 WHERE id = $1 RETURNING " +
+                                           std::string(kColumns),
+                                       id, unix_ms_now())),
+          "completed");
       outcome = CancelOutcome::kCanceled;
     } else if (state == JobState::kRunning) {
       tx.exec_params("UPDATE jobs SET cancel_requested = true, version = version + 1 WHERE id = $1",
@@ -655,7 +655,7 @@ std::vector<std::string> PostgresJobStore::expire(int64_t before_ms) {
 }
 
 std::vector<WebhookDelivery> PostgresJobStore::claim_webhooks(const std::string& holder,
-                                                             int64_t lease_ms, int max) {
+                                                              int64_t lease_ms, int max) {
   return pool_->with([&](pqxx::connection& c) {
     pqxx::work tx(c);
     // SKIP LOCKED: replicas claiming at once take different rows and never wait on each other;

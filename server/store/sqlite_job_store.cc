@@ -586,7 +586,7 @@ std::vector<std::string> SqliteJobStore::expire(int64_t before_ms) {
 }
 
 std::vector<WebhookDelivery> SqliteJobStore::claim_webhooks(const std::string& holder,
-                                                           int64_t lease_ms, int max) {
+                                                            int64_t lease_ms, int max) {
   std::vector<WebhookDelivery> out;
   std::lock_guard<std::mutex> lock(mutex_);
   Transaction tx(db_);

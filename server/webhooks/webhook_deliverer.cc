@@ -140,19 +140,21 @@ WebhookAttempt WebhookDeliverer::attempt(const WebhookDelivery& d) {
   const double ms = double(unix_ms_now() - d.created_ms);
   if (result.outcome == Outcome::kDelivered) {
     metrics_.count_webhook("delivered");
-    log_fields(spdlog::level::info, "webhook delivered",
-               {{"event", d.event}, {"attempt", d.attempts}, {"status", status},
-                {"ms_since_event", ms}});
+    log_fields(
+        spdlog::level::info, "webhook delivered",
+        {{"event", d.event}, {"attempt", d.attempts}, {"status", status}, {"ms_since_event", ms}});
     return result;
   }
-  const std::optional<int64_t> delay =
-      result.outcome == Outcome::kRetry ? webhook_retry_delay_ms(d.attempts, unit_random())
-                                        : std::nullopt;
+  const std::optional<int64_t> delay = result.outcome == Outcome::kRetry
+                                           ? webhook_retry_delay_ms(d.attempts, unit_random())
+                                           : std::nullopt;
   if (delay) {
     result.retry_in_ms = *delay;
     metrics_.count_webhook("retried");
     log_fields(spdlog::level::warn, "webhook attempt failed; will retry",
-               {{"event", d.event}, {"attempt", d.attempts}, {"error", result.error},
+               {{"event", d.event},
+                {"attempt", d.attempts},
+                {"error", result.error},
                 {"retry_in_s", double(*delay) / 1000}});
   } else {
     result.outcome = Outcome::kFailed;

@@ -23,10 +23,10 @@ constexpr uint32_t ip4(int a, int b, int c, int d) {
 }
 
 constexpr Range4 kInternal4[] = {
-    {ip4(0, 0, 0, 0), 8},       {ip4(10, 0, 0, 0), 8},     {ip4(100, 64, 0, 0), 10},
-    {ip4(127, 0, 0, 0), 8},     {ip4(169, 254, 0, 0), 16}, {ip4(172, 16, 0, 0), 12},
-    {ip4(192, 0, 0, 0), 24},    {ip4(192, 168, 0, 0), 16}, {ip4(198, 18, 0, 0), 15},
-    {ip4(224, 0, 0, 0), 4},     {ip4(240, 0, 0, 0), 4},
+    {ip4(0, 0, 0, 0), 8},    {ip4(10, 0, 0, 0), 8},     {ip4(100, 64, 0, 0), 10},
+    {ip4(127, 0, 0, 0), 8},  {ip4(169, 254, 0, 0), 16}, {ip4(172, 16, 0, 0), 12},
+    {ip4(192, 0, 0, 0), 24}, {ip4(192, 168, 0, 0), 16}, {ip4(198, 18, 0, 0), 15},
+    {ip4(224, 0, 0, 0), 4},  {ip4(240, 0, 0, 0), 4},
 };
 
 bool is_internal4(uint32_t address) {
@@ -45,10 +45,10 @@ bool is_internal6(const in6_addr& a) {
   }
   static const uint8_t kNat64[12] = {0, 0x64, 0xff, 0x9b};
   if (std::memcmp(b, kNat64, 12) == 0) return is_internal4(v4());  // 64:ff9b::a.b.c.d
-  return (b[0] & 0xfe) == 0xfc ||                   // fc00::/7 unique local
-         (b[0] == 0xfe && (b[1] & 0xc0) == 0x80) ||  // fe80::/10 link-local
-         (b[0] == 0xfe && (b[1] & 0xc0) == 0xc0) ||  // fec0::/10 old site-local
-         b[0] == 0xff;                               // multicast
+  return (b[0] & 0xfe) == 0xfc ||                                  // fc00::/7 unique local
+         (b[0] == 0xfe && (b[1] & 0xc0) == 0x80) ||                // fe80::/10 link-local
+         (b[0] == 0xfe && (b[1] & 0xc0) == 0xc0) ||                // fec0::/10 old site-local
+         b[0] == 0xff;                                             // multicast
 }
 
 }  // namespace
@@ -87,7 +87,8 @@ std::string webhook_address(const HttpUrl& url, const std::vector<std::string>& 
     }
     if (is_internal_address(text)) {
       throw Error(ErrorCode::kInvalidArgument,
-                  field + ": " + url.host + " is a loopback, private, link-local or metadata address" +
+                  field + ": " + url.host +
+                      " is a loopback, private, link-local or metadata address" +
                       (url.host == text ? "" : std::string(" (") + text + ")") +
                       "; the service calls only public hosts and those of --webhook-allow-hosts");
     }

@@ -23,15 +23,16 @@ std::string decode_webhook_secret(const std::string& secret, const std::string& 
       secret.compare(0, prefix.size(), prefix) == 0 ? secret.substr(prefix.size()) : secret;
   const auto fail = [&] {
     return Error(ErrorCode::kInvalidArgument,
-                 name + ": a secret is whsec_ followed by the base64 of 24 to 64 random bytes"
-                        " (e.g. whsec_$(openssl rand -base64 32))");
+                 name +
+                     ": a secret is whsec_ followed by the base64 of 24 to 64 random bytes"
+                     " (e.g. whsec_$(openssl rand -base64 32))");
   };
   if (text.empty() || text.size() % 4 != 0) throw fail();
   std::string key(text.size() / 4 * 3, '\0');
   // EVP_DecodeBlock keeps the padding's zero bytes; the '=' count says how many to drop.
-  const int n = EVP_DecodeBlock(reinterpret_cast<unsigned char*>(key.data()),
-                                reinterpret_cast<const unsigned char*>(text.data()),
-                                int(text.size()));
+  const int n =
+      EVP_DecodeBlock(reinterpret_cast<unsigned char*>(key.data()),
+                      reinterpret_cast<const unsigned char*>(text.data()), int(text.size()));
   if (n < 0) throw fail();
   const size_t last = text.find_last_not_of('=');
   if (last == std::string::npos || text.size() - last - 1 > 2) throw fail();

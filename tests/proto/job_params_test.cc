@@ -49,15 +49,15 @@ TEST(JobParamsTest, RefusalsNameTheField) {
 }
 
 TEST(JobParamsTest, WebhookAndItsEventsFilter) {
-  const json normal = job_params_to_json(parse_job_params(
-      {{"webhook", "https://hooks.example/p3d?k=1"},
-       {"webhook_events_filter", {"completed", "start", "completed"}}}));
+  const json normal = job_params_to_json(
+      parse_job_params({{"webhook", "https://hooks.example/p3d?k=1"},
+                        {"webhook_events_filter", {"completed", "start", "completed"}}}));
   EXPECT_EQ(normal["webhook"], "https://hooks.example/p3d?k=1");
   EXPECT_EQ(normal["webhook_events_filter"], json({"start", "completed"}));  // ordered, once
   EXPECT_EQ(job_params_to_json(parse_job_params(normal)), normal);
   // Replicate's default: new outputs and the end.
-  EXPECT_EQ(job_params_to_json(parse_job_params({{"webhook", "http://h.example/"}}))
-                ["webhook_events_filter"],
+  EXPECT_EQ(job_params_to_json(
+                parse_job_params({{"webhook", "http://h.example/"}}))["webhook_events_filter"],
             json({"output", "completed"}));
   EXPECT_FALSE(job_params_to_json(JobParams{}).contains("webhook"));
   EXPECT_EQ(refusal({{"webhook", 5}}), "webhook: must be an http:// or https:// URL");
@@ -65,7 +65,8 @@ TEST(JobParamsTest, WebhookAndItsEventsFilter) {
             "webhook: must be an http:// or https:// URL");
   EXPECT_EQ(refusal({{"webhook", "http://u:p@h.example/"}}),
             "webhook: must not carry a user or password");
-  EXPECT_EQ(refusal({{"webhook_events_filter", {"start"}}}), "webhook_events_filter: needs a webhook");
+  EXPECT_EQ(refusal({{"webhook_events_filter", {"start"}}}),
+            "webhook_events_filter: needs a webhook");
   EXPECT_EQ(refusal({{"webhook", "http://h.example/"}, {"webhook_events_filter", {"logs"}}}),
             "webhook_events_filter: must hold only start, output, completed");
   EXPECT_EQ(refusal({{"webhook", "http://h.example/"}, {"webhook_events_filter", json::array()}}),

@@ -38,7 +38,8 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 // Two secrets as in a rotation: the server signs with both, the receiver knows only the new one.
-const std::string kOldSecret = "whsec_" + std::string("b2xkLXNlY3JldC1vbGQtc2VjcmV0LW9sZC1zZWNyZXQ=");
+const std::string kOldSecret =
+    "whsec_" + std::string("b2xkLXNlY3JldC1vbGQtc2VjcmV0LW9sZC1zZWNyZXQ=");
 const std::string kNewSecret = "whsec_MfKQ9r8GKYqrTwjUPD8ILPZIo2LaLaSw";
 
 // --- pieces ---------------------------------------------------------------------------------
@@ -51,8 +52,8 @@ TEST(WebhookSignatureTest, MatchesTheSpecificationsExample) {
             "v1,g0hM9SsE+OTPJTGt/tmIKtSyZlE3uFJELVlNIOLJ1OE=");
   // Rotation: one signature per secret, space-separated, the first secret's first.
   const WebhookSigner both({kOldSecret, "MfKQ9r8GKYqrTwjUPD8ILPZIo2LaLaSw"});
-  const std::string header = both.signature("msg_p5jXN8AQM9LWM0D4loKWxJek", 1614265330,
-                                            R"({"test": 2432232314})");
+  const std::string header =
+      both.signature("msg_p5jXN8AQM9LWM0D4loKWxJek", 1614265330, R"({"test": 2432232314})");
   EXPECT_EQ(header.substr(header.find(' ') + 1), "v1,g0hM9SsE+OTPJTGt/tmIKtSyZlE3uFJELVlNIOLJ1OE=");
   EXPECT_EQ(header.rfind("v1,", 0), 0u);
 }
@@ -60,23 +61,37 @@ TEST(WebhookSignatureTest, MatchesTheSpecificationsExample) {
 TEST(WebhookSignatureTest, SecretsAreBase64OfEnoughBytes) {
   EXPECT_EQ(decode_webhook_secret("whsec_MfKQ9r8GKYqrTwjUPD8ILPZIo2LaLaSw", "x").size(), 24u);
   EXPECT_EQ(decode_webhook_secret(kOldSecret, "x"), "old-secret-old-secret-old-secret");
-  EXPECT_THROW(decode_webhook_secret("whsec_c2hvcnQ=", "x"), Error);        // 5 bytes
+  EXPECT_THROW(decode_webhook_secret("whsec_c2hvcnQ=", "x"), Error);  // 5 bytes
   EXPECT_THROW(decode_webhook_secret("whsec_not base64 at all!", "x"), Error);
   EXPECT_THROW(decode_webhook_secret("", "x"), Error);
   EXPECT_THROW(decode_webhook_secret("whsec_====", "x"), Error);
 }
 
 TEST(WebhookDestinationTest, InternalAddresses) {
-  for (const char* internal :
-       {"127.0.0.1", "127.8.9.10", "10.1.2.3", "172.16.0.1", "172.31.255.255", "192.168.1.1",
-        "169.254.169.254", "100.100.100.200", "0.0.0.0", "224.0.0.1", "255.255.255.255", "::1",
-        "::", "fe80::1", "fd00:ec2::254", "fc00::1", "::ffff:127.0.0.1", "::ffff:10.0.0.1",
-        "64:ff9b::a9fe:a9fe", "ff02::1"}) {
+  for (const char* internal : {"127.0.0.1",
+                               "127.8.9.10",
+                               "10.1.2.3",
+                               "172.16.0.1",
+                               "172.31.255.255",
+                               "192.168.1.1",
+                               "169.254.169.254",
+                               "100.100.100.200",
+                               "0.0.0.0",
+                               "224.0.0.1",
+                               "255.255.255.255",
+                               "::1",
+                               "::",
+                               "fe80::1",
+                               "fd00:ec2::254",
+                               "fc00::1",
+                               "::ffff:127.0.0.1",
+                               "::ffff:10.0.0.1",
+                               "64:ff9b::a9fe:a9fe",
+                               "ff02::1"}) {
     EXPECT_TRUE(is_internal_address(internal)) << internal;
   }
-  for (const char* external :
-       {"8.8.8.8", "1.1.1.1", "172.32.0.1", "192.169.0.1", "100.128.0.1", "2001:4860::8888",
-        "::ffff:8.8.8.8", "not an address"}) {
+  for (const char* external : {"8.8.8.8", "1.1.1.1", "172.32.0.1", "192.169.0.1", "100.128.0.1",
+                               "2001:4860::8888", "::ffff:8.8.8.8", "not an address"}) {
     EXPECT_FALSE(is_internal_address(external)) << external;
   }
 }
@@ -91,10 +106,10 @@ TEST(WebhookDestinationTest, UrlsAreParsedStrictly) {
   EXPECT_EQ(v6.host, "::1");
   EXPECT_EQ(v6.port, 80);
   EXPECT_EQ(parse_http_url("http://h.example?q", "webhook").target, "/?q");
-  for (const char* bad : {"ftp://h.example/", "http://", "http://user:pw@h.example/",
-                          "http://h.example/#frag", "http://h.example:0/", "http://h.example:99999/",
-                          "http://h.example:/", "http://h .example/", "http://[::1/",
-                          "http://h_x.example/", "h.example/hook"}) {
+  for (const char* bad :
+       {"ftp://h.example/", "http://", "http://user:pw@h.example/", "http://h.example/#frag",
+        "http://h.example:0/", "http://h.example:99999/", "http://h.example:/",
+        "http://h .example/", "http://[::1/", "http://h_x.example/", "h.example/hook"}) {
     try {
       parse_http_url(bad, "webhook");
       ADD_FAILURE() << bad << " was accepted";
@@ -244,11 +259,19 @@ class WebhookTest : public ::testing::TestWithParam<std::string> {
     return body_of(res).value("id", "");
   }
 
-  double metric(const std::string& name) {
-    auto res = client_->Get("/metrics");
-    const std::string text = res ? res->body : "";
-    const size_t at = text.find("\n" + name + " ");
-    return at == std::string::npos ? -1 : std::stod(text.substr(at + name.size() + 2));
+  // The counter `name` of /metrics once it reads `want` (the receiver may see a call a moment
+  // before the sender counts it), or its value after 5 s.
+  double metric(const std::string& name, double want) {
+    double value = -1;
+    for (int i = 0; i < 100; ++i) {
+      auto res = client_->Get("/metrics");
+      const std::string text = res ? res->body : "";
+      const size_t at = text.find("\n" + name + " ");
+      value = at == std::string::npos ? -1 : std::stod(text.substr(at + name.size() + 2));
+      if (value == want) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return value;
   }
 
   testing::TempDir dir_;
@@ -264,8 +287,8 @@ TEST_P(WebhookTest, SignedCallsFollowTheEventsFilter) {
   start();
   const std::string all = submit({{"webhook", receiver.url("/all?k=1")},
                                   {"webhook_events_filter", {"completed", "start", "output"}}});
-  const std::string ends = submit({{"webhook", receiver.url("/ends")},
-                                   {"webhook_events_filter", {"start", "completed"}}});
+  const std::string ends = submit(
+      {{"webhook", receiver.url("/ends")}, {"webhook_events_filter", {"start", "completed"}}});
   const std::string plain = submit({{"webhook", receiver.url("/default")}});
   const std::string none = submit({{"seed", 1}});
   for (const std::string& id : {all, ends, plain, none}) {
@@ -299,8 +322,8 @@ TEST_P(WebhookTest, SignedCallsFollowTheEventsFilter) {
   auto res = client_->Get(("/v1/jobs/" + all).c_str());
   EXPECT_EQ(body_of(res)["params"]["webhook_events_filter"],
             json({"start", "output", "completed"}));
-  EXPECT_EQ(metric("portrait3d_webhook_deliveries_total"), 9);
-  EXPECT_EQ(metric("portrait3d_webhook_failures_total"), 0);
+  EXPECT_EQ(metric("portrait3d_webhook_deliveries_total", 9), 9);
+  EXPECT_EQ(metric("portrait3d_webhook_failures_total", 0), 0);
 }
 
 // A receiver that answers 500 twice gets the same call (same webhook-id, signed afresh) until it
@@ -323,8 +346,8 @@ TEST_P(WebhookTest, RetriesUntilTheReceiverAnswers) {
   }
   EXPECT_EQ(calls[0]["status"], 500);
   EXPECT_EQ(calls[1]["status"], 500);
-  EXPECT_EQ(metric("portrait3d_webhook_retries_total"), 2);
-  EXPECT_EQ(metric("portrait3d_webhook_deliveries_total"), 1);
+  EXPECT_EQ(metric("portrait3d_webhook_retries_total", 2), 2);
+  EXPECT_EQ(metric("portrait3d_webhook_deliveries_total", 1), 1);
 }
 
 // A delivery still failing when the server stops is delivered by the next server on the store.
