@@ -97,7 +97,9 @@ void exercise_webhook_outbox(JobStore& a, JobStore& b) {
   ASSERT_EQ(a.insert(job, kInputs, 8), InsertOutcome::kInserted);
   EXPECT_TRUE(a.claim_webhooks("A", 60000, 10).empty()) << "a queued job reports nothing";
   const uint64_t seen = b.webhooks().count();
-  ASSERT_TRUE(a.claim("worker", 60000));
+  const auto claimed = a.claim("worker", 60000);
+  ASSERT_TRUE(claimed);
+  a.prepare_work(*claimed);
   EXPECT_TRUE(eventually([&] { return b.webhooks().count() != seen; })) << "b hears of it";
   auto start = b.claim_webhooks("B", 60000, 10);
   ASSERT_EQ(start.size(), 1u);

@@ -316,7 +316,9 @@ TEST_P(WebhookTest, SignedCallsFollowTheEventsFilter) {
   EXPECT_EQ(events.count(none), 0u);
   EXPECT_EQ(calls.size(), 9u);
   for (const json& call : calls) {
-    if (call["body"]["id"] == all) EXPECT_EQ(call["path"], "/all?k=1");
+    if (call["body"]["id"] == all) {
+      EXPECT_EQ(call["path"], "/all?k=1");
+    }
   }
   // The params keep the normal form of the filter; the job resource shows them.
   auto res = client_->Get(("/v1/jobs/" + all).c_str());
