@@ -14,6 +14,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <iostream>
 #include <thread>
 
 #include "proto/error.h"
@@ -310,6 +311,14 @@ TEST_P(WebhookTest, SignedCallsFollowTheEventsFilter) {
       EXPECT_EQ(call["raw"], res->body);
     }
   }
+  // How long after a job ended its "completed" call arrived (printed, not a limit).
+  double slowest_ms = 0;
+  for (const json& call : calls) {
+    if (call["ms_after_finish"].is_number()) {
+      slowest_ms = std::max(slowest_ms, call["ms_after_finish"].get<double>());
+    }
+  }
+  std::cout << "completed calls arrived at most " << slowest_ms << " ms after the job ended\n";
   EXPECT_EQ(events[all], (std::vector<std::string>{"start", "output", "output", "completed"}));
   EXPECT_EQ(events[ends], (std::vector<std::string>{"start", "completed"}));
   EXPECT_EQ(events[plain], (std::vector<std::string>{"output", "output", "completed"}));
