@@ -534,7 +534,8 @@ components:
         params:
           type: object
           additionalProperties: false
-          required: [preset, seed, style_weight, content_weight, geometry_scale]
+          required: [preset, seed, style_weight, content_weight, geometry_scale, webhook,
+                     webhook_events_filter]
           properties:
             preset:
               type: object
@@ -553,6 +554,21 @@ components:
             style_weight: {$ref: '#/components/schemas/Range'}
             content_weight: {$ref: '#/components/schemas/Range'}
             geometry_scale: {$ref: '#/components/schemas/Range'}
+            webhook:
+              type: object
+              additionalProperties: false
+              required: [default, format, schemes]
+              properties:
+                default: {type: 'null'}
+                format: {const: uri}
+                schemes: {type: array, items: {type: string, enum: [http, https]}}
+            webhook_events_filter:
+              type: object
+              additionalProperties: false
+              required: [default, choices]
+              properties:
+                default: {type: array, items: {type: string}}
+                choices: {type: array, items: {type: string, enum: [start, output, completed]}}
     JobList:
       type: object
       additionalProperties: false
