@@ -4,10 +4,13 @@
 // keys, the autoscaler's target, the kustomization's files), and for agreement with the
 // Dockerfile (image user, port, data volume, shutdown grace, entrypoint), with the program's
 // flag and environment names (read from server/config.cc's settings table and cli/*.cc at run
-// time) and with the README's measured peak memory of a default-preset job.
+// time) and with the README's measured peak memory of a default-preset job. Every core Kubernetes
+// object (all but KEDA's custom resources and the kustomization) is also validated against the
+// Kubernetes API's own schemas, as the npm package kubernetes-models compiles them.
 // Then a self-check: deliberately broken copies of the files must each be rejected.
 // Usage: node deploy_manifests_check.mjs [SOURCE_ROOT]   (exit 0 = all checks passed)
 import fs from "node:fs";
+import { createRequire } from "node:module";
 import path from "node:path";
 import YAML from "yaml";
 
@@ -389,9 +392,62 @@ const KINDS = {
   TriggerAuthentication: "keda.sh/v1alpha1",
   Kustomization: "kustomize.config.k8s.io/v1beta1",
 };
+// Kinds that are no core Kubernetes object: KEDA's custom resources (their schemas come with
+// KEDA's CRDs, not with Kubernetes) and kustomize's file (never sent to the API server).
+const CUSTOM_KINDS = new Set(["ScaledObject", "TriggerAuthentication", "Kustomization"]);
 const IMAGE = "portrait3d:latest";
 const POSTGRES_IMAGE = /^postgres:15(\.\d+)?(-[a-z0-9.-]+)?$/;
 const EXIT_MARGIN_S = 5; // after the shutdown grace: requeue the job, close the store, exit
+
+// ---------------------------------------------------------------------------------------------
+// The Kubernetes schemas: kubernetes-models has a class per kind (module
+// kubernetes-models/<apiVersion>) whose validate() runs the validator compiled from the API's
+// OpenAPI schema and throws a ValidationError listing each violation. The modules are loaded
+// once here, for every apiVersion the checks accept and the files use, since the checks run
+// synchronously (and many times over in the self-check).
+
+const k8sModels = (() => {
+  const require = createRequire(import.meta.url);
+  const pinned = require("./package.json").dependencies["kubernetes-models"];
+  const installed = require("kubernetes-models/package.json").version;
+  // A stale node_modules would validate against other schemas than the ones pinned.
+  if (installed !== pinned)
+    throw new Error(`kubernetes-models ${installed} is installed, package.json pins ${pinned}: npm ci`);
+  return { version: installed, modules: new Map() };
+})();
+
+async function loadSchemas(apiVersions) {
+  for (const v of apiVersions) {
+    if (k8sModels.modules.has(v)) continue;
+    // Only a well-formed apiVersion names a module; one the package lacks has no schema.
+    let module = null;
+    if (/^([a-z0-9.-]+\/)?v\d+((alpha|beta)\d+)?$/.test(v)) {
+      module = await import(`kubernetes-models/${v}`).catch((e) => {
+        if (e.code === "ERR_PACKAGE_PATH_NOT_EXPORTED") return null;
+        throw e;
+      });
+    }
+    k8sModels.modules.set(v, module);
+  }
+}
+
+// The core kind's class, or undefined when the package has none for this apiVersion and kind.
+function schemaClass(apiVersion, kind) {
+  const cls = k8sModels.modules.get(apiVersion)?.[kind];
+  return typeof cls === "function" && cls.kind === kind && cls.apiVersion === apiVersion ? cls : undefined;
+}
+
+function checkSchema(doc, where, fail) {
+  const cls = schemaClass(doc.apiVersion, doc.kind);
+  if (!cls) return fail(`${where}: Kubernetes schema: no ${doc.apiVersion} ${doc.kind} in Kubernetes`);
+  try {
+    new cls(doc).validate();
+  } catch (e) {
+    if (!Array.isArray(e.errors)) throw e; // a ValidationError carries ajv's errors; else a bug
+    const found = e.errors.map((x) => `${x.instancePath || "/"} ${x.message}`);
+    fail(`${where}: Kubernetes schema: ${found.join("; ")}`);
+  }
+}
 
 function checkAll(model) {
   const failures = [];
@@ -636,6 +692,7 @@ function checkKubernetes(model, ctx) {
     else if (doc.apiVersion !== KINDS[doc.kind])
       fail(`${where}: ${doc.kind} needs apiVersion ${KINDS[doc.kind]}, has ${doc.apiVersion}`);
     docs.push({ file, where: `${file}: ${doc.kind}/${name ?? "?"}`, doc });
+    if (!CUSTOM_KINDS.has(doc.kind)) checkSchema(doc, docs.at(-1).where, fail);
   }
   const seen = new Set();
   for (const d of docs) {
@@ -1183,6 +1240,48 @@ function selfCheck(model) {
       /metadata\.name missing/,
       (m) => delete k(m, "Service", "portrait3d-api").metadata.name,
     ],
+    // The Kubernetes schemas: wrong types and shapes the API server would refuse, several of
+    // which no check above looks at.
+    [
+      "replicas as a string",
+      /Kubernetes schema: .*\/spec\/replicas must be integer/,
+      (m) => (k(m, "Deployment", "portrait3d-api").spec.replicas = "2"),
+    ],
+    [
+      "containerPort as a string",
+      /Kubernetes schema: .*\/containers\/0\/ports\/0\/containerPort must be integer/,
+      (m) => (worker(m).ports[0].containerPort = "8081"),
+    ],
+    [
+      "container without a name",
+      /Kubernetes schema: .*\/containers\/0 must have required property name/,
+      (m) => delete api(m).name,
+    ],
+    [
+      "memory limit that is no quantity",
+      /Kubernetes schema: .*\/limits\/memory must match format "quantity"/,
+      (m) => (k(m, "StatefulSet").spec.template.spec.containers[0].resources.limits.memory = "1 GB"),
+    ],
+    [
+      "Secret value that is no string",
+      /Kubernetes schema: .*\/stringData\/postgres-password must be string/,
+      (m) => (k(m, "Secret").stringData["postgres-password"] = 12345),
+    ],
+    [
+      "accessModes as a string",
+      /Kubernetes schema: .*\/spec\/volumeClaimTemplates\/0\/spec\/accessModes must be array/,
+      (m) => (k(m, "StatefulSet").spec.volumeClaimTemplates[0].spec.accessModes = "ReadWriteOnce"),
+    ],
+    [
+      "probe without a port",
+      /Kubernetes schema: .*\/readinessProbe\/httpGet must have required property port/,
+      (m) => delete worker(m).readinessProbe.httpGet.port,
+    ],
+    [
+      "Service port without its number",
+      /Kubernetes schema: .*\/spec\/ports\/0 must have required property port/,
+      (m) => delete k(m, "Service", "portrait3d-postgres").spec.ports[0].port,
+    ],
     [
       "worker health port not where its probes are",
       /listens on 9000/,
@@ -1407,12 +1506,22 @@ function selfCheck(model) {
 
 const failures = [];
 const model = parseInputs(readInputs(), (f) => failures.push(f));
+const coreObjects = model.k8s.filter(({ doc }) => isObject(doc) && !CUSTOM_KINDS.has(doc.kind));
+await loadSchemas(
+  new Set([
+    ...Object.entries(KINDS)
+      .filter(([kind]) => !CUSTOM_KINDS.has(kind))
+      .map(([, v]) => v),
+    ...coreObjects.map(({ doc }) => doc.apiVersion),
+  ]),
+);
 failures.push(...checkAll(model));
 for (const f of failures) console.error("FAIL " + f);
 const self = selfCheck(model);
 for (const p of self.problems) console.error("FAIL " + p);
 console.log(
-  `deploy manifests: ${model.k8s.length} Kubernetes documents in ${model.k8sFiles.length} files and deploy/compose.yaml; ` +
+  `deploy manifests: ${model.k8s.length} Kubernetes documents in ${model.k8sFiles.length} files and deploy/compose.yaml, ` +
+    `${coreObjects.length} of them core objects checked against the Kubernetes schemas (kubernetes-models ${k8sModels.version}); ` +
     `${failures.length} failure(s); self-check rejected ${self.rejected} of ${self.total} broken copies`,
 );
 process.exit(failures.length || self.problems.length ? 1 : 0);
