@@ -395,6 +395,8 @@ const KINDS = {
 // Kinds that are no core Kubernetes object: KEDA's custom resources (their schemas come with
 // KEDA's CRDs, not with Kubernetes) and kustomize's file (never sent to the API server).
 const CUSTOM_KINDS = new Set(["ScaledObject", "TriggerAuthentication", "Kustomization"]);
+// The job states (proto/job_resource.cc) whose jobs hold or wait for a worker, sorted.
+const NEEDING_A_WORKER = ["'queued'", "'running'"];
 const IMAGE = "portrait3d:latest";
 const POSTGRES_IMAGE = /^postgres:15(\.\d+)?(-[a-z0-9.-]+)?$/;
 const EXIT_MARGIN_S = 5; // after the shutdown grace: requeue the job, close the store, exit
@@ -868,7 +870,7 @@ function checkKubernetes(model, ctx) {
           fail(`${where}: cpu request ${req.cpu} is under ${r.needCores} (jobs x worker-threads)`);
       }
       roles[role] ??= [];
-      roles[role].push({ w, c, env });
+      roles[role].push({ w, c, env, r });
     }
   }
   if (!roles.api?.length) fail("deploy/k8s: no Deployment running portrait3d serve --workers 0");
@@ -952,7 +954,10 @@ function checkKubernetes(model, ctx) {
     }
   }
 
-  // KEDA: scale the worker Deployment on the queued-job count in PostgreSQL.
+  // KEDA: scale the worker Deployment on the count of jobs that need a worker in PostgreSQL.
+  // Queued and running ones: counting only queued jobs reads 0 once the workers have claimed
+  // the queue, and KEDA scales them away mid-job. Nothing else (finished jobs need none). The
+  // query is run against a real store by tests/server/job_store_test.cc (WorkerAutoscaling...).
   const scaled = ofKind("ScaledObject");
   if (!scaled.length) fail("deploy/k8s: no KEDA ScaledObject for the workers");
   for (const so of scaled) {
@@ -981,8 +986,18 @@ function checkKubernetes(model, ctx) {
       const q = String(m.query ?? "");
       if (!/^\s*select\s+count\(\s*\*\s*\)\s+from\s+jobs\b/i.test(q))
         fail(`${so.where}: query must count rows of the table jobs: ${q}`);
-      if (!/\bwhere\s+state\s*(=\s*'queued'|in\s*\([^)]*'queued'[^)]*\))/i.test(q))
-        fail(`${so.where}: query must select jobs by state = 'queued': ${q}`);
+      const where = /\bwhere\s+state\s*(?:=\s*('[a-z]+')|in\s*\(([^)]*)\))\s*;?\s*$/i.exec(q);
+      const states = where ? (where[1] ?? where[2]).split(",").map((x) => x.trim()) : [];
+      if (states.toSorted().join() !== NEEDING_A_WORKER.join())
+        fail(
+          `${so.where}: query must count exactly the jobs that need a worker, WHERE state IN (${NEEDING_A_WORKER.join(", ")}): ${q}`,
+        );
+      // replicas = ceil(count / target): above a worker's jobs at a time, running jobs
+      // outnumber the replicas and some lose their worker.
+      if (target && Number(m.targetQueryValue) > target.r.jobs)
+        fail(
+          `${so.where}: targetQueryValue ${m.targetQueryValue} is over the ${target.r.jobs} job(s) a worker runs at a time: running jobs would lose their workers`,
+        );
       if (typeof m.targetQueryValue !== "string" || !(Number(m.targetQueryValue) > 0))
         fail(`${so.where}: targetQueryValue must be a positive number as a string, is ${m.targetQueryValue}`);
       if (m.connectionFromEnv) {
@@ -1113,15 +1128,41 @@ function selfCheck(model) {
     ],
     [
       "query without the state",
-      /state = 'queued'/,
+      /exactly the jobs that need a worker/,
       (m) => (k(m, "ScaledObject").spec.triggers[0].metadata.query = "SELECT count(*) FROM jobs"),
+    ],
+    [
+      "query counting only queued jobs",
+      /exactly the jobs that need a worker/,
+      (m) =>
+        (k(m, "ScaledObject").spec.triggers[0].metadata.query =
+          "SELECT count(*) FROM jobs WHERE state = 'queued'"),
+    ],
+    [
+      "query counting finished jobs too",
+      /exactly the jobs that need a worker/,
+      (m) =>
+        (k(m, "ScaledObject").spec.triggers[0].metadata.query =
+          "SELECT count(*) FROM jobs WHERE state IN ('queued', 'running', 'succeeded')"),
+    ],
+    [
+      "query with a condition beyond the states",
+      /exactly the jobs that need a worker/,
+      (m) =>
+        (k(m, "ScaledObject").spec.triggers[0].metadata.query =
+          "SELECT count(*) FROM jobs WHERE state IN ('queued', 'running') AND attempts < 2"),
+    ],
+    [
+      "target above the jobs a worker runs",
+      /targetQueryValue 2 is over the 1 job/,
+      (m) => (k(m, "ScaledObject").spec.triggers[0].metadata.targetQueryValue = "2"),
     ],
     [
       "query on another table",
       /table jobs/,
       (m) =>
         (k(m, "ScaledObject").spec.triggers[0].metadata.query =
-          "SELECT count(*) FROM queue WHERE state = 'queued'"),
+          "SELECT count(*) FROM queue WHERE state IN ('queued', 'running')"),
     ],
     [
       "minReplicaCount above maxReplicaCount",
