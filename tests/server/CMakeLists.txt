@@ -32,10 +32,11 @@ p3d_add_test(p3d_server_e2e_test
   LIBS p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_e2e_test portrait3d)
 
-# Both job stores against the JobStore interface; PostgreSQL on the suite's own server.
+# Both job stores against the JobStore interface; PostgreSQL on the suite's own server (whose
+# client library also runs the Kubernetes autoscaler's query there).
 p3d_add_test(p3d_job_store_test POSTGRES
   SOURCES job_store_test.cc
-  LIBS p3d_server p3d_core SQLite::SQLite3)
+  LIBS p3d_server p3d_core SQLite::SQLite3 PkgConfig::PQXX)
 
 # The distributed mode: API replicas and worker processes of the real `portrait3d` on one
 # PostgreSQL store (the ctest fixture), with kill -9, cancel and drain faults.

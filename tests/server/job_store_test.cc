@@ -2,7 +2,8 @@
 // real server (the ctest fixture "postgres"), several store objects on one database standing in
 // for processes on different hosts: schema migrations, admission and idempotency across
 // replicas, claims that never hand one job out twice (16 workers), leases that lapse, cancels,
-// change notifications and files that travel between them, and one janitor at a time.
+// change notifications and files that travel between them, and one janitor at a time; and the
+// Kubernetes autoscaler's query (deploy/k8s/worker-autoscaling.yaml) on jobs in every state.
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
@@ -11,8 +12,11 @@
 #include <fstream>
 #include <mutex>
 #include <random>
+#include <regex>
 #include <set>
 #include <thread>
+
+#include <pqxx/pqxx>
 
 #include "proto/error.h"
 #include "server/job_runner.h"
@@ -376,6 +380,93 @@ TEST_F(PostgresStoreTest, OneJanitorExpiresEachJobOnce) {
   EXPECT_EQ(by_a.size() + by_b.size(), 20u);
   EXPECT_EQ(all.size(), 20u);
   EXPECT_TRUE(a->count_by_state().empty());
+}
+
+// A field of the KEDA postgresql trigger in deploy/k8s/worker-autoscaling.yaml, as committed:
+// its one `NAME: "VALUE"` line. Only a double-quoted scalar without escapes is read; any other
+// form fails here instead of being read wrong.
+std::string autoscaling_trigger_field(const std::string& name) {
+  std::ifstream in(fs::path(P3D_SOURCE_DIR) / "deploy" / "k8s" / "worker-autoscaling.yaml");
+  const std::regex line("^\\s*" + name + ":\\s*(.*?)\\s*$");
+  const std::regex quoted(R"re("([^"\\]*)")re");
+  std::vector<std::string> values;
+  std::smatch m;
+  for (std::string text; std::getline(in, text);) {
+    if (std::regex_match(text, m, line)) values.push_back(m[1]);
+  }
+  if (values.size() != 1) {
+    throw std::runtime_error("worker-autoscaling.yaml: " + std::to_string(values.size()) + " '" +
+                             name + ":' lines, want 1");
+  }
+  if (!std::regex_match(values[0], m, quoted)) {
+    throw std::runtime_error("worker-autoscaling.yaml: " + name +
+                             " is not one double-quoted string: " + values[0]);
+  }
+  return m[1];
+}
+
+// KEDA scales the workers to ceil(count / targetQueryValue), the count being what the trigger's
+// query returns. Run here as committed against a real store, with jobs put in each state by the
+// store itself: a claimed job keeps its worker while it computes (counting only queued jobs read
+// 0 once the queue was claimed, and KEDA scaled the workers away mid-job) and finished jobs free
+// theirs.
+TEST_F(PostgresStoreTest, WorkerAutoscalingQueryKeepsAWorkerForEveryQueuedAndRunningJob) {
+  const std::string query = autoscaling_trigger_field("query");
+  const int64_t target = std::stoll(autoscaling_trigger_field("targetQueryValue"));
+  ASSERT_GT(target, 0);
+  auto api = open(), worker = open();
+  pqxx::connection scaler(url_);  // KEDA's own connection, as the trigger's user
+  const auto count = [&] {
+    pqxx::nontransaction tx(scaler);
+    return tx.exec1(query)[0].as<int64_t>();
+  };
+  // Workers a scaler reading `count` keeps: ceil(count / target). worker.yaml runs one job per
+  // worker (PORTRAIT3D_WORKERS=1, which deploy_manifests_check.mjs holds the target to).
+  const auto replicas = [&] { return (count() + target - 1) / target; };
+  const auto states = [&] { return api->count_by_state(); };
+  using States = std::map<std::string, int64_t>;
+
+  EXPECT_EQ(count(), 0);
+  for (const char* id : {"a", "b", "c", "d"}) {
+    JobRecord job = new_job(id);
+    ASSERT_EQ(api->insert(job, kInputs, 10), InsertOutcome::kInserted);
+  }
+  EXPECT_EQ(count(), 4);
+
+  // Four workers claim the whole queue: nothing is queued, and each running job keeps its worker.
+  for (const char* w : {"w1", "w2", "w3", "w4"}) ASSERT_TRUE(worker->claim(w, 60000));
+  ASSERT_EQ(states(), (States{{"running", 4}}));
+  EXPECT_EQ(count(), 4);
+  EXPECT_GE(replicas(), 4);
+
+  // A job whose cancel is requested still runs on its worker until that worker stops it.
+  EXPECT_EQ(api->cancel("c"), CancelOutcome::kCancelRequested);
+  EXPECT_EQ(count(), 4);
+
+  // Finished jobs, whatever the outcome, need no worker.
+  ASSERT_TRUE(worker->finish("a", "w1", Finish{}));
+  Finish failed;
+  failed.state = JobState::kFailed;
+  failed.error = JobFailure{"internal", "a test failure"};
+  ASSERT_TRUE(worker->finish("b", "w2", failed));
+  Finish canceled;
+  canceled.state = JobState::kCanceled;
+  ASSERT_TRUE(worker->finish("c", "w3", canceled));
+  ASSERT_EQ(states(), (States{{"succeeded", 1}, {"failed", 1}, {"canceled", 1}, {"running", 1}}));
+  EXPECT_EQ(count(), 1);
+  EXPECT_GE(replicas(), 1);
+
+  // A new queued job beside the running one: two jobs, two workers.
+  JobRecord e = new_job("e");
+  ASSERT_EQ(api->insert(e, kInputs, 10), InsertOutcome::kInserted);
+  EXPECT_EQ(count(), 2);
+  EXPECT_GE(replicas(), 2);
+  EXPECT_EQ(api->cancel("e"), CancelOutcome::kCanceled);  // canceled while queued
+  EXPECT_EQ(count(), 1);
+
+  ASSERT_TRUE(worker->finish("d", "w4", Finish{}));
+  ASSERT_EQ(states(), (States{{"succeeded", 2}, {"failed", 1}, {"canceled", 2}}));
+  EXPECT_EQ(count(), 0);  // five finished jobs: the workers may go (down to minReplicaCount)
 }
 
 // A database written by the first release (no migrations table, no lease columns) is upgraded
