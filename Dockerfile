@@ -1,8 +1,11 @@
-# The portrait3d service on Debian 12. Everything is installed and built by deploy/setup.sh,
-# the same script the README runs, so the container and a bare machine cannot drift apart.
-# No Docker engine runs on the project's machines: tests/server/dockerfile_test.cc checks this
-# file statically.
-FROM debian:12
+# The portrait3d service on Debian 12, in two stages. The build stage installs and builds
+# everything with deploy/setup.sh, the same script the README runs, so the container and a bare
+# machine cannot drift apart. The final stage, the image, holds only what runs: the runtime
+# packages of the libraries the binary links (deploy/runtime-packages.txt), the binary, the web
+# app, the model assets and the translation model; no compiler, -dev packages, Node.js or
+# sources. No Docker engine runs on the project's machines: tests/server/dockerfile_test.cc and
+# tests/node/deploy_manifests_check.mjs check this file statically.
+FROM debian:12 AS build
 
 ENV DEBIAN_FRONTEND=noninteractive
 WORKDIR /opt/portrait3d
@@ -15,6 +18,22 @@ RUN deploy/install_packages.sh deploy/packages.txt && rm -rf /var/lib/apt/lists/
 # Model assets and the build: the whole set-up, as on a fresh machine.
 COPY . .
 RUN deploy/setup.sh && rm -rf .deps/npm
+
+FROM debian:12
+
+WORKDIR /opt/portrait3d
+
+# Runtime packages only, in their own layer as above; the list and the script are dropped after.
+COPY deploy/common.sh deploy/install_packages.sh deploy/runtime-packages.txt deploy/
+RUN deploy/install_packages.sh --no-node deploy/runtime-packages.txt \
+ && rm -rf deploy /var/lib/apt/lists/*
+
+# Where the binary looks for them (pipeline/core/assets.cc install_dir): web/ beside it, models/
+# above it, and the assets at PORTRAIT3D_ASSETS_DIR.
+COPY --from=build /opt/portrait3d/build/portrait3d build/portrait3d
+COPY --from=build /opt/portrait3d/build/web build/web
+COPY --from=build /opt/portrait3d/models models
+COPY --from=build /opt/portrait3d/assets assets
 
 # Run as an unprivileged user; jobs and files live in a volume.
 RUN groupadd --system --gid 10001 portrait3d \

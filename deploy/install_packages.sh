@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
 # Installs the Debian packages listed in the given files; skips those already installed.
-# Usage: deploy/install_packages.sh deploy/packages.txt [deploy/test-packages.txt ...]
+# Node.js and npm too unless --no-node (the set-up runs node scripts; the image's runtime stage
+# does not).
+# Usage: deploy/install_packages.sh [--no-node] deploy/packages.txt [deploy/test-packages.txt ...]
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
 
+with_node=1
+if [ "${1:-}" = --no-node ]; then with_node=0; shift; fi
 wanted=()
 for list in "$@"; do
   while read -r pkg; do wanted+=("$pkg"); done < <(table_rows "$list")
@@ -14,7 +18,7 @@ for pkg in "${wanted[@]}"; do
   [ "$status" = "install ok installed" ] || missing+=("$pkg")
 done
 # Node.js may come from a non-Debian build already on the machine; only install it when absent.
-command -v node >/dev/null && command -v npm >/dev/null || missing+=(nodejs npm)
+[ $with_node -eq 0 ] || { command -v node >/dev/null && command -v npm >/dev/null; } || missing+=(nodejs npm)
 
 if [ ${#missing[@]} -eq 0 ]; then
   log "Debian packages: all ${#wanted[@]} installed"

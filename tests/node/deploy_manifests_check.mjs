@@ -92,7 +92,9 @@ function parseDockerfile(text, fail) {
     const m = /^(\S+)\s*(.*)$/.exec(l);
     return { kw: m[1].toUpperCase(), args: m[2] };
   });
-  const all = (kw) => ins.filter((i) => i.kw === kw).map((i) => i.args);
+  // Only the last stage is the image: what earlier (build) stages set does not reach it.
+  const image = ins.slice(Math.max(0, ins.findLastIndex((i) => i.kw === "FROM")));
+  const all = (kw) => image.filter((i) => i.kw === kw).map((i) => i.args);
   const last = (kw) => all(kw).at(-1);
   const execForm = (args) => {
     if (args === undefined) return undefined;
@@ -1445,6 +1447,14 @@ function selfCheck(model) {
       "Dockerfile user with another uid",
       /is not the image's uid 10002/,
       (m) => (m.dockerfile = m.dockerfile.replace("--uid 10001", "--uid 10002")),
+    ],
+    [
+      "Dockerfile USER in the build stage only",
+      /no USER/,
+      (m) =>
+        (m.dockerfile = m.dockerfile
+          .replace(/^USER portrait3d\n/m, "")
+          .replace(/^(FROM \S+ AS \S+\n)/m, "$1USER portrait3d\n")),
     ],
     [
       "Dockerfile volume elsewhere",

@@ -14,7 +14,10 @@ p3d_add_test(p3d_server_restart_test SANITIZE
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_restart_test p3d_server_child)
 
+# The Dockerfile, statically, and its runtime package list against the libraries the built
+# `portrait3d` links.
 p3d_add_test(p3d_dockerfile_test SOURCES dockerfile_test.cc)
+add_dependencies(p3d_dockerfile_test portrait3d)
 
 # openapi.yaml is valid OpenAPI 3.1 and real responses match it (Node.js, tests/node).
 find_program(P3D_NODE node)
