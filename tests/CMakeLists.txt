@@ -64,7 +64,8 @@ if(P3D_CLANG_FORMAT AND P3D_GIT AND EXISTS ${PROJECT_SOURCE_DIR}/.git)
 endif()
 
 # deploy/compose.yaml and deploy/k8s/ checked statically against the Dockerfile, the program's
-# flags and the README's bench figures (Node.js, tests/node; no Docker engine or cluster here).
+# flags, the README's bench figures and (the core Kubernetes objects) the Kubernetes schemas of
+# the pinned kubernetes-models package (Node.js, tests/node; no Docker engine or cluster here).
 find_program(P3D_NODE node)
 if(P3D_NODE)
   add_test(NAME deploy_manifests
