@@ -4,10 +4,13 @@
 // keys, the autoscaler's target, the kustomization's files), and for agreement with the
 // Dockerfile (image user, port, data volume, shutdown grace, entrypoint), with the program's
 // flag and environment names (read from server/config.cc's settings table and cli/*.cc at run
-// time) and with the README's measured peak memory of a default-preset job.
+// time) and with the README's measured peak memory of a default-preset job. Every core Kubernetes
+// object (all but KEDA's custom resources and the kustomization) is also validated against the
+// Kubernetes API's own schemas, as the npm package kubernetes-models compiles them.
 // Then a self-check: deliberately broken copies of the files must each be rejected.
 // Usage: node deploy_manifests_check.mjs [SOURCE_ROOT]   (exit 0 = all checks passed)
 import fs from "node:fs";
+import { createRequire } from "node:module";
 import path from "node:path";
 import YAML from "yaml";
 
@@ -89,7 +92,9 @@ function parseDockerfile(text, fail) {
     const m = /^(\S+)\s*(.*)$/.exec(l);
     return { kw: m[1].toUpperCase(), args: m[2] };
   });
-  const all = (kw) => ins.filter((i) => i.kw === kw).map((i) => i.args);
+  // Only the last stage is the image: what earlier (build) stages set does not reach it.
+  const image = ins.slice(Math.max(0, ins.findLastIndex((i) => i.kw === "FROM")));
+  const all = (kw) => image.filter((i) => i.kw === kw).map((i) => i.args);
   const last = (kw) => all(kw).at(-1);
   const execForm = (args) => {
     if (args === undefined) return undefined;
@@ -389,9 +394,64 @@ const KINDS = {
   TriggerAuthentication: "keda.sh/v1alpha1",
   Kustomization: "kustomize.config.k8s.io/v1beta1",
 };
+// Kinds that are no core Kubernetes object: KEDA's custom resources (their schemas come with
+// KEDA's CRDs, not with Kubernetes) and kustomize's file (never sent to the API server).
+const CUSTOM_KINDS = new Set(["ScaledObject", "TriggerAuthentication", "Kustomization"]);
+// The job states (proto/job_resource.cc) whose jobs hold or wait for a worker, sorted.
+const NEEDING_A_WORKER = ["'queued'", "'running'"];
 const IMAGE = "portrait3d:latest";
 const POSTGRES_IMAGE = /^postgres:15(\.\d+)?(-[a-z0-9.-]+)?$/;
 const EXIT_MARGIN_S = 5; // after the shutdown grace: requeue the job, close the store, exit
+
+// ---------------------------------------------------------------------------------------------
+// The Kubernetes schemas: kubernetes-models has a class per kind (module
+// kubernetes-models/<apiVersion>) whose validate() runs the validator compiled from the API's
+// OpenAPI schema and throws a ValidationError listing each violation. The modules are loaded
+// once here, for every apiVersion the checks accept and the files use, since the checks run
+// synchronously (and many times over in the self-check).
+
+const k8sModels = (() => {
+  const require = createRequire(import.meta.url);
+  const pinned = require("./package.json").dependencies["kubernetes-models"];
+  const installed = require("kubernetes-models/package.json").version;
+  // A stale node_modules would validate against other schemas than the ones pinned.
+  if (installed !== pinned)
+    throw new Error(`kubernetes-models ${installed} is installed, package.json pins ${pinned}: npm ci`);
+  return { version: installed, modules: new Map() };
+})();
+
+async function loadSchemas(apiVersions) {
+  for (const v of apiVersions) {
+    if (k8sModels.modules.has(v)) continue;
+    // Only a well-formed apiVersion names a module; one the package lacks has no schema.
+    let module = null;
+    if (/^([a-z0-9.-]+\/)?v\d+((alpha|beta)\d+)?$/.test(v)) {
+      module = await import(`kubernetes-models/${v}`).catch((e) => {
+        if (e.code === "ERR_PACKAGE_PATH_NOT_EXPORTED") return null;
+        throw e;
+      });
+    }
+    k8sModels.modules.set(v, module);
+  }
+}
+
+// The core kind's class, or undefined when the package has none for this apiVersion and kind.
+function schemaClass(apiVersion, kind) {
+  const cls = k8sModels.modules.get(apiVersion)?.[kind];
+  return typeof cls === "function" && cls.kind === kind && cls.apiVersion === apiVersion ? cls : undefined;
+}
+
+function checkSchema(doc, where, fail) {
+  const cls = schemaClass(doc.apiVersion, doc.kind);
+  if (!cls) return fail(`${where}: Kubernetes schema: no ${doc.apiVersion} ${doc.kind} in Kubernetes`);
+  try {
+    new cls(doc).validate();
+  } catch (e) {
+    if (!Array.isArray(e.errors)) throw e; // a ValidationError carries ajv's errors; else a bug
+    const found = e.errors.map((x) => `${x.instancePath || "/"} ${x.message}`);
+    fail(`${where}: Kubernetes schema: ${found.join("; ")}`);
+  }
+}
 
 function checkAll(model) {
   const failures = [];
@@ -636,6 +696,7 @@ function checkKubernetes(model, ctx) {
     else if (doc.apiVersion !== KINDS[doc.kind])
       fail(`${where}: ${doc.kind} needs apiVersion ${KINDS[doc.kind]}, has ${doc.apiVersion}`);
     docs.push({ file, where: `${file}: ${doc.kind}/${name ?? "?"}`, doc });
+    if (!CUSTOM_KINDS.has(doc.kind)) checkSchema(doc, docs.at(-1).where, fail);
   }
   const seen = new Set();
   for (const d of docs) {
@@ -811,7 +872,7 @@ function checkKubernetes(model, ctx) {
           fail(`${where}: cpu request ${req.cpu} is under ${r.needCores} (jobs x worker-threads)`);
       }
       roles[role] ??= [];
-      roles[role].push({ w, c, env });
+      roles[role].push({ w, c, env, r });
     }
   }
   if (!roles.api?.length) fail("deploy/k8s: no Deployment running portrait3d serve --workers 0");
@@ -895,7 +956,10 @@ function checkKubernetes(model, ctx) {
     }
   }
 
-  // KEDA: scale the worker Deployment on the queued-job count in PostgreSQL.
+  // KEDA: scale the worker Deployment on the count of jobs that need a worker in PostgreSQL.
+  // Queued and running ones: counting only queued jobs reads 0 once the workers have claimed
+  // the queue, and KEDA scales them away mid-job. Nothing else (finished jobs need none). The
+  // query is run against a real store by tests/server/job_store_test.cc (WorkerAutoscaling...).
   const scaled = ofKind("ScaledObject");
   if (!scaled.length) fail("deploy/k8s: no KEDA ScaledObject for the workers");
   for (const so of scaled) {
@@ -924,8 +988,18 @@ function checkKubernetes(model, ctx) {
       const q = String(m.query ?? "");
       if (!/^\s*select\s+count\(\s*\*\s*\)\s+from\s+jobs\b/i.test(q))
         fail(`${so.where}: query must count rows of the table jobs: ${q}`);
-      if (!/\bwhere\s+state\s*(=\s*'queued'|in\s*\([^)]*'queued'[^)]*\))/i.test(q))
-        fail(`${so.where}: query must select jobs by state = 'queued': ${q}`);
+      const where = /\bwhere\s+state\s*(?:=\s*('[a-z]+')|in\s*\(([^)]*)\))\s*;?\s*$/i.exec(q);
+      const states = where ? (where[1] ?? where[2]).split(",").map((x) => x.trim()) : [];
+      if (states.toSorted().join() !== NEEDING_A_WORKER.join())
+        fail(
+          `${so.where}: query must count exactly the jobs that need a worker, WHERE state IN (${NEEDING_A_WORKER.join(", ")}): ${q}`,
+        );
+      // replicas = ceil(count / target): above a worker's jobs at a time, running jobs
+      // outnumber the replicas and some lose their worker.
+      if (target && Number(m.targetQueryValue) > target.r.jobs)
+        fail(
+          `${so.where}: targetQueryValue ${m.targetQueryValue} is over the ${target.r.jobs} job(s) a worker runs at a time: running jobs would lose their workers`,
+        );
       if (typeof m.targetQueryValue !== "string" || !(Number(m.targetQueryValue) > 0))
         fail(`${so.where}: targetQueryValue must be a positive number as a string, is ${m.targetQueryValue}`);
       if (m.connectionFromEnv) {
@@ -1056,15 +1130,41 @@ function selfCheck(model) {
     ],
     [
       "query without the state",
-      /state = 'queued'/,
+      /exactly the jobs that need a worker/,
       (m) => (k(m, "ScaledObject").spec.triggers[0].metadata.query = "SELECT count(*) FROM jobs"),
+    ],
+    [
+      "query counting only queued jobs",
+      /exactly the jobs that need a worker/,
+      (m) =>
+        (k(m, "ScaledObject").spec.triggers[0].metadata.query =
+          "SELECT count(*) FROM jobs WHERE state = 'queued'"),
+    ],
+    [
+      "query counting finished jobs too",
+      /exactly the jobs that need a worker/,
+      (m) =>
+        (k(m, "ScaledObject").spec.triggers[0].metadata.query =
+          "SELECT count(*) FROM jobs WHERE state IN ('queued', 'running', 'succeeded')"),
+    ],
+    [
+      "query with a condition beyond the states",
+      /exactly the jobs that need a worker/,
+      (m) =>
+        (k(m, "ScaledObject").spec.triggers[0].metadata.query =
+          "SELECT count(*) FROM jobs WHERE state IN ('queued', 'running') AND attempts < 2"),
+    ],
+    [
+      "target above the jobs a worker runs",
+      /targetQueryValue 2 is over the 1 job/,
+      (m) => (k(m, "ScaledObject").spec.triggers[0].metadata.targetQueryValue = "2"),
     ],
     [
       "query on another table",
       /table jobs/,
       (m) =>
         (k(m, "ScaledObject").spec.triggers[0].metadata.query =
-          "SELECT count(*) FROM queue WHERE state = 'queued'"),
+          "SELECT count(*) FROM queue WHERE state IN ('queued', 'running')"),
     ],
     [
       "minReplicaCount above maxReplicaCount",
@@ -1182,6 +1282,48 @@ function selfCheck(model) {
       "document without metadata.name",
       /metadata\.name missing/,
       (m) => delete k(m, "Service", "portrait3d-api").metadata.name,
+    ],
+    // The Kubernetes schemas: wrong types and shapes the API server would refuse, several of
+    // which no check above looks at.
+    [
+      "replicas as a string",
+      /Kubernetes schema: .*\/spec\/replicas must be integer/,
+      (m) => (k(m, "Deployment", "portrait3d-api").spec.replicas = "2"),
+    ],
+    [
+      "containerPort as a string",
+      /Kubernetes schema: .*\/containers\/0\/ports\/0\/containerPort must be integer/,
+      (m) => (worker(m).ports[0].containerPort = "8081"),
+    ],
+    [
+      "container without a name",
+      /Kubernetes schema: .*\/containers\/0 must have required property name/,
+      (m) => delete api(m).name,
+    ],
+    [
+      "memory limit that is no quantity",
+      /Kubernetes schema: .*\/limits\/memory must match format "quantity"/,
+      (m) => (k(m, "StatefulSet").spec.template.spec.containers[0].resources.limits.memory = "1 GB"),
+    ],
+    [
+      "Secret value that is no string",
+      /Kubernetes schema: .*\/stringData\/postgres-password must be string/,
+      (m) => (k(m, "Secret").stringData["postgres-password"] = 12345),
+    ],
+    [
+      "accessModes as a string",
+      /Kubernetes schema: .*\/spec\/volumeClaimTemplates\/0\/spec\/accessModes must be array/,
+      (m) => (k(m, "StatefulSet").spec.volumeClaimTemplates[0].spec.accessModes = "ReadWriteOnce"),
+    ],
+    [
+      "probe without a port",
+      /Kubernetes schema: .*\/readinessProbe\/httpGet must have required property port/,
+      (m) => delete worker(m).readinessProbe.httpGet.port,
+    ],
+    [
+      "Service port without its number",
+      /Kubernetes schema: .*\/spec\/ports\/0 must have required property port/,
+      (m) => delete k(m, "Service", "portrait3d-postgres").spec.ports[0].port,
     ],
     [
       "worker health port not where its probes are",
@@ -1307,6 +1449,14 @@ function selfCheck(model) {
       (m) => (m.dockerfile = m.dockerfile.replace("--uid 10001", "--uid 10002")),
     ],
     [
+      "Dockerfile USER in the build stage only",
+      /no USER/,
+      (m) =>
+        (m.dockerfile = m.dockerfile
+          .replace(/^USER portrait3d\n/m, "")
+          .replace(/^(FROM \S+ AS \S+\n)/m, "$1USER portrait3d\n")),
+    ],
+    [
       "Dockerfile volume elsewhere",
       /VOLUME/,
       (m) => (m.dockerfile = m.dockerfile.replaceAll("/var/lib/portrait3d/data", "/srv/portrait3d")),
@@ -1407,12 +1557,22 @@ function selfCheck(model) {
 
 const failures = [];
 const model = parseInputs(readInputs(), (f) => failures.push(f));
+const coreObjects = model.k8s.filter(({ doc }) => isObject(doc) && !CUSTOM_KINDS.has(doc.kind));
+await loadSchemas(
+  new Set([
+    ...Object.entries(KINDS)
+      .filter(([kind]) => !CUSTOM_KINDS.has(kind))
+      .map(([, v]) => v),
+    ...coreObjects.map(({ doc }) => doc.apiVersion),
+  ]),
+);
 failures.push(...checkAll(model));
 for (const f of failures) console.error("FAIL " + f);
 const self = selfCheck(model);
 for (const p of self.problems) console.error("FAIL " + p);
 console.log(
-  `deploy manifests: ${model.k8s.length} Kubernetes documents in ${model.k8sFiles.length} files and deploy/compose.yaml; ` +
+  `deploy manifests: ${model.k8s.length} Kubernetes documents in ${model.k8sFiles.length} files and deploy/compose.yaml, ` +
+    `${coreObjects.length} of them core objects checked against the Kubernetes schemas (kubernetes-models ${k8sModels.version}); ` +
     `${failures.length} failure(s); self-check rejected ${self.rejected} of ${self.total} broken copies`,
 );
 process.exit(failures.length || self.problems.length ? 1 : 0);

@@ -14,7 +14,10 @@ p3d_add_test(p3d_server_restart_test SANITIZE
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_restart_test p3d_server_child)
 
+# The Dockerfile, statically, and its runtime package list against the libraries the built
+# `portrait3d` links.
 p3d_add_test(p3d_dockerfile_test SOURCES dockerfile_test.cc)
+add_dependencies(p3d_dockerfile_test portrait3d)
 
 # openapi.yaml is valid OpenAPI 3.1 and real responses match it (Node.js, tests/node).
 find_program(P3D_NODE node)
@@ -32,10 +35,11 @@ p3d_add_test(p3d_server_e2e_test
   LIBS p3d_core PkgConfig::HTTPLIB)
 add_dependencies(p3d_server_e2e_test portrait3d)
 
-# Both job stores against the JobStore interface; PostgreSQL on the suite's own server.
+# Both job stores against the JobStore interface; PostgreSQL on the suite's own server (whose
+# client library also runs the Kubernetes autoscaler's query there).
 p3d_add_test(p3d_job_store_test POSTGRES
   SOURCES job_store_test.cc
-  LIBS p3d_server p3d_core SQLite::SQLite3)
+  LIBS p3d_server p3d_core SQLite::SQLite3 PkgConfig::PQXX)
 
 # The distributed mode: API replicas and worker processes of the real `portrait3d` on one
 # PostgreSQL store (the ctest fixture), with kill -9, cancel and drain faults.
