@@ -1,5 +1,6 @@
 #include "pipeline/face/head_pose.h"
 
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <string>

@@ -103,17 +103,28 @@ FaceResult analyze_with_mirror(const FaceAnalyzer& analyzer, const cv::Mat& bgr,
     seen.face.mesh468 = analyzer.face_mesh_from_landmarks(flipped, seen.face.landmarks68);
   }
   const Landmarks68 back = mirror_landmarks(seen.face.landmarks68, axis);
-  // The same face? Its eye centres within a third of the eye distance.
-  const auto& a = face.landmarks68;
-  const double eyes = std::hypot(a[45][0] - a[36][0], a[45][1] - a[36][1]);
-  const double shift = std::hypot(a[36][0] + a[45][0] - back[36][0] - back[45][0],
-                                  a[36][1] + a[45][1] - back[36][1] - back[45][1]) /
-                       2;
-  if (!(shift < eyes / 3)) return result;
-  for (int i = 0; i < 68; ++i) {
-    for (int k = 0; k < 2; ++k) face.landmarks68[i][k] = 0.5 * (a[i][k] + back[i][k]);
-  }
   const Mesh468 mesh_back = mirror_mesh(seen.face.mesh468, axis);
+  // The same face? Its eye centres within a third of the eye distance. If not, one of the two
+  // detections missed it: the larger face wins, as in analyze, whichever image showed it.
+  const Landmarks68 seen_here = face.landmarks68;
+  const double eyes =
+      std::hypot(seen_here[45][0] - seen_here[36][0], seen_here[45][1] - seen_here[36][1]);
+  const double shift = std::hypot(seen_here[36][0] + seen_here[45][0] - back[36][0] - back[45][0],
+                                  seen_here[36][1] + seen_here[45][1] - back[36][1] - back[45][1]) /
+                       2;
+  if (!(shift < eyes / 3)) {
+    if (seen.face.box.width * seen.face.box.height <= face.box.width * face.box.height) {
+      return result;
+    }
+    seen.face.landmarks68 = back;
+    seen.face.mesh468 = mesh_back;
+    seen.face.box.x = bgr.cols - seen.face.box.x - seen.face.box.width;
+    seen.face.detector += "+mirror-only";
+    return seen;
+  }
+  for (int i = 0; i < 68; ++i) {
+    for (int k = 0; k < 2; ++k) face.landmarks68[i][k] = 0.5 * (seen_here[i][k] + back[i][k]);
+  }
   for (size_t i = 0; i < face.mesh468.size(); ++i) {
     for (int k = 0; k < 3; ++k) face.mesh468[i][k] = 0.5 * (face.mesh468[i][k] + mesh_back[i][k]);
   }

@@ -43,6 +43,24 @@ cv::Mat pull_push_fill(const cv::Mat& image, const cv::Mat& weight) {
   return colours[0];
 }
 
+MirrorBlend mirror_blend(double own, double mirror, double min_facing, double full_facing) {
+  const auto ramp = [](double t) {  // smoothstep over [0, 1]
+    t = std::clamp(t, 0.0, 1.0);
+    return t * t * (3 - 2 * t);
+  };
+  const double span = std::max(1e-6, full_facing - min_facing);
+  const auto trust = [&](double cosine) {
+    return cosine > 0 ? ramp((cosine - min_facing) / span) : 0.0;
+  };
+  // The mirror counts only where the photo sees it better, fading in over a cosine margin of
+  // 0.2, so a frontal face's two sides do not blur into each other.
+  MirrorBlend blend;
+  blend.own = trust(own);
+  blend.mirror = (1 - blend.own) * trust(mirror) * ramp((mirror - own) / 0.2);
+  if (blend.own + blend.mirror <= 0 && own > 0) blend.own = 1;  // grazing on both sides: as seen
+  return blend;
+}
+
 CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
                                  const TextureOptions& options) {
   render::validate_mesh(mesh);
@@ -97,14 +115,6 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
   cv::Mat sampled;
   cv::remap(photo, sampled, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
 
-  const auto ramp = [](double t) {  // smoothstep over [0, 1]
-    t = std::clamp(t, 0.0, 1.0);
-    return t * t * (3 - 2 * t);
-  };
-  const double span = std::max(1e-6, options.full_facing - options.min_facing);
-  const auto trust = [&](float cosine) {
-    return cosine > 0 ? ramp((cosine - options.min_facing) / span) : 0.0;
-  };
   CanonicalTexture out;
   out.source = cv::Mat(size, size, CV_8U, cv::Scalar(kTexelFilled));
   cv::Mat colour(size, size, CV_32FC3, cv::Scalar::all(0));
@@ -117,11 +127,8 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
       const int mirror = size - 1 - x;
       const float own = facing.at<float>(y, x), other = facing.at<float>(y, mirror);
       if (own <= 0 && other <= 0) continue;
-      // The mirror texel counts only where the photo sees it better, fading in over a cosine
-      // margin of 0.2, so a frontal face's two sides do not blur into each other.
-      double w_own = trust(own);
-      const double w_other = (1 - w_own) * trust(other) * ramp((other - own) / 0.2);
-      if (w_own + w_other <= 0) w_own = own > 0 ? 1 : 0;  // grazing on both sides: as seen
+      const MirrorBlend blend = mirror_blend(own, other, options.min_facing, options.full_facing);
+      const double w_own = blend.own, w_other = blend.mirror;
       if (w_own + w_other <= 0) continue;
       const cv::Vec3b a = sampled.at<cv::Vec3b>(y, x), m = sampled.at<cv::Vec3b>(y, mirror);
       const double sum = w_own + w_other;

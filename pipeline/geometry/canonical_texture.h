@@ -29,6 +29,15 @@ struct CanonicalTexture {
   double mirrored_fraction = 0;  // ... and the share mostly its mirror texel's
 };
 
+// The shares of a point's own photo colour (or position) and of its mirror point's, from the
+// cosines at which the photo sees each (0 or less: not seen), as the texture blends them; both
+// 0 where neither is seen.
+struct MirrorBlend {
+  double own = 0, mirror = 0;
+};
+MirrorBlend mirror_blend(double own, double mirror, double min_facing = 0.2,
+                         double full_facing = 0.5);
+
 // `mesh` is in the photo's frame (see mesh.h), `photo` 8-bit BGR. Throws
 // p3d::Error(kInvalidArgument) for a bad mesh, photo or option.
 CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
