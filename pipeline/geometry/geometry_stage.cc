@@ -64,9 +64,10 @@ FaceFound to_found(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
   found.landmarks = r.face.landmarks68;
   const PoseRefinement refined = refine_head_pose(analyzer, image, mesh);
   found.pose = refined.pose;
+  found.turn = refined.turn;
   found.mesh_pose = refined.initial;
   found.pose_rounds = refined.rounds;
-  found.frontal = face::frontalize_landmarks(analyzer, found.landmarks, mesh, found.pose);
+  found.frontal = face::frontalize_landmarks(analyzer, found.landmarks, mesh, found.turn);
   found.detector = r.face.detector;
   found.faces_found = r.faces_found;
   if (mesh_out) *mesh_out = std::move(mesh);
@@ -162,7 +163,7 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
     }
     result.translated =
         face::unfrontalize_displacement(result.content.landmarks, result.content.frontal,
-                                        result.translated_frontal, result.content.pose);
+                                        result.translated_frontal, result.content.turn);
   });
   DenseTopology& dense = dense_topology(options.subdivisions);
   step("mesh", [&] {
@@ -171,7 +172,7 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
     // Subdivision is affine, so turning the dense mesh equals subdividing the turned points.
     result.content_mesh_canonical = result.content_mesh;
     result.content_mesh_canonical.vertices =
-        turn(result.content_mesh.vertices, result.content.pose, true);
+        turn(result.content_mesh.vertices, result.content.turn, true);
     result.landmark_vertices = landmark_vertices(result.content_mesh_canonical,
                                                  dense.topology.vtx68, result.content.frontal);
   });
@@ -218,7 +219,7 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
 
 render::Vertices canonical_to_photo(const GeometryResult& result,
                                     const render::Vertices& vertices) {
-  return turn(vertices, result.content.pose, false);
+  return turn(vertices, result.content.turn, false);
 }
 
 nlohmann::json geometry_summary(const GeometryResult& r) {

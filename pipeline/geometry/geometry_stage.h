@@ -44,6 +44,7 @@ struct GeometryOptions {
 struct FaceFound {
   Landmarks68 landmarks;     // pixels of its own image
   face::HeadPose pose;       // of the head (refine_head_pose)
+  face::HeadPose turn;       // what frontalising takes out: yaw and roll (pitch is kept)
   face::HeadPose mesh_pose;  // the face mesh's own estimate, before refinement
   int pose_rounds = 0;
   Landmarks68 frontal;   // the landmarks with the head's turn taken out (frontalize_landmarks)
@@ -58,7 +59,7 @@ struct StepTime {
 };
 
 // Frames: the photo's (mesh.h) and the canonical head frame, the photo's frame turned about the
-// content head's centre so that the head is frontal and upright (content.pose; the face keeps
+// content head's centre so that the head is frontal and upright (content.turn; the face keeps
 // its size and place). Shapes are compared and deformed in the canonical frame, so neither the
 // artwork's turn nor the photo's reaches the result.
 struct GeometryResult {

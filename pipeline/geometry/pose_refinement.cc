@@ -1,5 +1,8 @@
 #include "pipeline/geometry/pose_refinement.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include <Eigen/Geometry>
 
 #include "pipeline/face/mirror.h"
@@ -17,8 +20,9 @@ namespace {
 constexpr int kLookSize = 256;
 constexpr double kLookFill = 0.6;
 constexpr int kLookTexture = 256;
-// A residual turn below this ends the refinement.
+// A residual turn below this ends the refinement; no refinement changes yaw or roll by more.
 constexpr double kSettledDeg = 0.25;
+constexpr double kMaxChangeDeg = 25;
 
 render::Mesh coarse_mesh(const face::Mesh468& points) {
   static const FaceTopology topology = load_face_topology();
@@ -37,7 +41,7 @@ render::Mesh coarse_mesh(const face::Mesh468& points) {
 PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
                                 const face::Mesh468& mesh, int max_rounds) {
   PoseRefinement out;
-  out.initial = out.pose = face::estimate_head_pose(mesh);
+  out.initial = face::estimate_head_pose(mesh);
   const render::Mesh in_image = coarse_mesh(mesh);
   TextureOptions texture_options;
   texture_options.size = kLookTexture;
@@ -48,12 +52,19 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
   face::FaceOptions look;
   look.label = "frontalised face";
   look.method = face::Method::kBlazeface;
+  double yaw = out.initial.yaw_deg, roll = out.initial.roll_deg;
+  const auto set_turn = [&] {
+    out.turn = out.initial;
+    out.turn.rotation = face::head_rotation(yaw, 0, roll);
+    face::set_angles(out.turn);
+  };
+  set_turn();
   for (int round = 0; round < max_rounds; ++round) {
     render::Mesh frontal = in_image;
-    const Eigen::Matrix3d back = out.pose.rotation.transpose();
+    const Eigen::Matrix3d back = out.turn.rotation.transpose();
     for (Eigen::Index i = 0; i < frontal.vertices.rows(); ++i) {
       frontal.vertices.row(i) =
-          (back * (in_image.vertices.row(i).transpose() - out.pose.centre) + out.pose.centre)
+          (back * (in_image.vertices.row(i).transpose() - out.turn.centre) + out.turn.centre)
               .transpose();
     }
     const render::Camera camera =
@@ -68,12 +79,18 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
       if (e.code() != ErrorCode::kNoFace) throw;
       break;
     }
-    out.residual_deg = Eigen::AngleAxisd(seen.rotation).angle() * 180 / M_PI;
+    out.residual_deg = std::max(std::abs(seen.yaw_deg), std::abs(seen.roll_deg));
     if (out.residual_deg < kSettledDeg) break;
-    out.pose.rotation = out.pose.rotation * seen.rotation;
-    face::set_angles(out.pose);
+    yaw = std::clamp(yaw + seen.yaw_deg, out.initial.yaw_deg - kMaxChangeDeg,
+                     out.initial.yaw_deg + kMaxChangeDeg);
+    roll = std::clamp(roll + seen.roll_deg, out.initial.roll_deg - kMaxChangeDeg,
+                      out.initial.roll_deg + kMaxChangeDeg);
+    set_turn();
     ++out.rounds;
   }
+  out.pose = out.initial;
+  out.pose.rotation = face::head_rotation(yaw, out.initial.pitch_deg, roll);
+  face::set_angles(out.pose);
   return out;
 }
 

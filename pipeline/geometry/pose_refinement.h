@@ -4,6 +4,11 @@
 // is turned to frontal by the current estimate, drawn with the image's own colours, and the face
 // mesh is run on that picture; whatever turn it still sees there is taken out too, until the
 // drawn face reads frontal. Near frontal the face mesh is accurate, so a few rounds suffice.
+//
+// Only yaw and roll are taken out; pitch is measured and kept. The face mesh puts the pitch of a
+// level, camera-facing head anywhere from about -10 to -20 degrees depending on the face and the
+// style (a frontal official portrait reads -9, a Picasso -22), and taking that out tilted level
+// heads back, so that the frontal view looked up their nose.
 
 #include <opencv2/core.hpp>
 
@@ -12,14 +17,16 @@
 namespace p3d::geometry {
 
 struct PoseRefinement {
-  face::HeadPose pose;      // refined
+  face::HeadPose pose;      // refined yaw and roll, the face mesh's pitch
+  face::HeadPose turn;      // what frontalising takes out: pose without its pitch
   face::HeadPose initial;   // the face mesh's own estimate
   int rounds = 0;           // rounds that changed the estimate
   double residual_deg = 0;  // the turn the last look still saw
 };
 
 // `mesh` is the face's 468-point mesh on `image` (8-bit BGR). A round whose picture shows no face
-// ends the refinement with the estimate so far.
+// ends the refinement with the estimate so far; the refinement changes yaw and roll by at most
+// 25 degrees each (a look at a badly drawn face must not spin the head).
 PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
                                 const face::Mesh468& mesh, int max_rounds = 4);
 

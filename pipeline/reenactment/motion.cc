@@ -156,6 +156,20 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     }
     shapes[t] = sum / n;
     motion.rotations.push_back(Eigen::Quaterniond(Eigen::Vector4d(q_sum / n)).normalized());
+  }
+  // Yaw and roll as the video shows them, pitch from the neutral frame's: the stylized head keeps
+  // the photo's pitch (geometry::refine_head_pose), and the face mesh's pitch of a level head
+  // is offset by 10 to 20 degrees.
+  double neutral_pitch = 0;
+  for (int t = 0; t < t_count; ++t) {
+    face::HeadPose p;
+    p.rotation = motion.rotations[t].toRotationMatrix();
+    face::set_angles(p);
+    if (t == 0) neutral_pitch = p.pitch_deg;
+    motion.rotations[t] =
+        Eigen::Quaterniond(face::head_rotation(p.yaw_deg, p.pitch_deg - neutral_pitch, p.roll_deg));
+  }
+  for (int t = 0; t < t_count; ++t) {
     motion.frames.push_back(frames[t].index);
     motion.times.push_back(frames[t].index / track.fps);
   }
