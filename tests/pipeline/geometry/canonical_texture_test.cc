@@ -66,15 +66,48 @@ TEST(CanonicalTextureTest, HiddenSideIsMirroredAndNothingIsLeftBlack) {
   cv::minMaxLoc(tex.texture.reshape(1), &lo, &hi);
   EXPECT_GE(lo, 35);
   EXPECT_LE(hi, 220);
-  // A mirrored texel holds what its mirror image got from the photo.
+  // A mostly mirrored texel is mostly what its mirror image got from the photo (the blend keeps
+  // a little of its own grazing view): far closer to it than texels a few steps away are.
+  double to_mirror = 0, to_neighbour = 0;
+  int n = 0;
   for (int y = 0; y < options.size; y += 7) {
-    for (int x = 0; x < options.size; ++x) {
+    for (int x = 8; x < options.size - 8; ++x) {
       if (tex.source.at<uint8_t>(y, x) != kTexelMirrored) continue;
-      EXPECT_EQ(tex.source.at<uint8_t>(y, options.size - 1 - x), kTexelPhoto);
-      EXPECT_EQ(tex.texture.at<cv::Vec3b>(y, x),
-                tex.texture.at<cv::Vec3b>(y, options.size - 1 - x));
+      const int m = options.size - 1 - x;
+      EXPECT_EQ(tex.source.at<uint8_t>(y, m), kTexelPhoto);
+      const cv::Vec3d c = tex.texture.at<cv::Vec3b>(y, x);
+      to_mirror += cv::norm(c - cv::Vec3d(tex.texture.at<cv::Vec3b>(y, m)), cv::NORM_L1);
+      to_neighbour += cv::norm(cv::Vec3d(tex.texture.at<cv::Vec3b>(y, m + 8)) -
+                                   cv::Vec3d(tex.texture.at<cv::Vec3b>(y, m)),
+                               cv::NORM_L1);
+      ++n;
     }
   }
+  ASSERT_GT(n, 50);
+  EXPECT_LT(to_mirror, 0.5 * to_neighbour) << to_mirror / n << " vs " << to_neighbour / n;
+}
+
+TEST(CanonicalTextureTest, AFrontalFaceKeepsItsOwnColours) {
+  const FaceTopology t = load_face_topology();
+  const Subdivision s = subdivide(t.faces, kFaceMeshPoints, 1);
+  const render::Mesh mesh = dense_face_mesh(s, t.uv, testing::dome_points(t));
+  TextureOptions options;
+  options.size = 256;
+  const CanonicalTexture tex = project_texture(mesh, testing::synthetic_photo(), options);
+  EXPECT_LT(tex.mirrored_fraction, 0.02);
+  EXPECT_GT(tex.photo_fraction, 0.9);
+}
+
+TEST(CanonicalTextureTest, MirrorBlendTrustsTheBetterSeenSide) {
+  EXPECT_EQ(mirror_blend(0.9, 0.9).mirror, 0.0);  // both seen squarely: own colours
+  EXPECT_EQ(mirror_blend(0.6, 0.1).own, 1.0);
+  const MirrorBlend grazing = mirror_blend(0.25, 0.9);
+  EXPECT_GT(grazing.mirror, 3 * grazing.own);
+  EXPECT_EQ(mirror_blend(0.0, 0.9).own, 0.0);
+  EXPECT_GT(mirror_blend(0.0, 0.9).mirror, 0.99);
+  const MirrorBlend neither = mirror_blend(0.0, 0.0);
+  EXPECT_EQ(neither.own + neither.mirror, 0.0);
+  EXPECT_EQ(mirror_blend(0.1, 0.15).own, 1.0);  // grazing on both sides: as seen
 }
 
 TEST(CanonicalTextureTest, PullPushFillsHolesSmoothly) {
