@@ -40,6 +40,8 @@ const char* error_code_name(ErrorCode code) {
       return "invalid_video";
     case ErrorCode::kVideoTooLarge:
       return "video_too_large";
+    case ErrorCode::kConflict:
+      return "conflict";
   }
   return "internal";
 }

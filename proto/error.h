@@ -28,6 +28,7 @@ enum class ErrorCode {
   // Driving videos (reenactment).
   kInvalidVideo,   // not a video, corrupt, or undecodable
   kVideoTooLarge,  // too many bytes, frames, seconds or pixels
+  kConflict,       // the job is not in a state that allows the request (e.g. not succeeded yet)
 };
 
 // Stable snake_case name, e.g. "no_face".

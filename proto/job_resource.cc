@@ -93,6 +93,7 @@ std::string job_path(const std::string& id) {
 json job_to_json(const JobView& job) {
   const std::string self = job_path(job.id);
   json j = {{"id", job.id},
+            {"kind", job.kind},
             {"state", job_state_name(job.state)},
             {"stage", job.stage},
             {"progress", job.progress},
@@ -102,6 +103,7 @@ json job_to_json(const JobView& job) {
             {"params", job.params},
             {"stage_seconds", job.stage_seconds},
             {"links", {{"self", self}, {"events", self + "/events"}}}};
+  if (!job.parent.empty()) j["parent"] = job.parent;
   j["queue_position"] = job.queue_position ? json(*job.queue_position) : json(nullptr);
   j["started_at"] = job.started_ms ? json(rfc3339_utc(job.started_ms)) : json(nullptr);
   j["finished_at"] = job.finished_ms ? json(rfc3339_utc(job.finished_ms)) : json(nullptr);

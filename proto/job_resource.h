@@ -42,8 +42,15 @@ std::string artifact_media_type(const std::string& name);
 std::string sha256_etag(const std::string& sha256_hex);
 std::string artifact_etag(const ArtifactInfo& artifact);  // sha256_etag of its sha256
 
+// What a job does: stylize a photo after an artwork, or animate a finished stylization (its
+// parent) again by another driving video.
+constexpr const char* kStylizeJob = "stylize";
+constexpr const char* kAnimationJob = "animation";
+
 struct JobView {
   std::string id;
+  std::string kind = kStylizeJob;  // kStylizeJob or kAnimationJob
+  std::string parent;              // an animation's animated job; "" for a stylization
   JobState state = JobState::kQueued;
   std::string stage;                      // current or last stage; empty before the first
   int64_t version = 0;                    // grows with every change; the id of its events

@@ -136,6 +136,10 @@ core::ImageLimits upload_image_limits(const ServerConfig& config) {
   return limits;
 }
 
+int64_t max_request_bytes(const ServerConfig& config) {
+  return 2 * config.max_upload_bytes + config.video.max_bytes + (1 << 20);
+}
+
 const std::vector<Setting>& server_settings() {
   using C = ServerConfig;
   using S = const std::string&;
@@ -183,7 +187,8 @@ const std::vector<Setting>& server_settings() {
        [](C& c, S v) { c.max_event_streams = int(parse_int(v, "max-event-streams", 1, 1024)); },
        [=](const C& c) { return num(c.max_event_streams); }},
       {"max-upload-bytes", "PORTRAIT3D_MAX_UPLOAD_BYTES", "BYTES",
-       "largest image upload, e.g. 16M (larger: 413)",
+       "largest image upload, e.g. 16M (larger: 413); a request body may hold two images and "
+       "a driving video",
        [](C& c, S v) { c.max_upload_bytes = parse_bytes(v, "max-upload-bytes"); },
        [=](const C& c) { return num(c.max_upload_bytes); }},
       {"max-pixels", "PORTRAIT3D_MAX_PIXELS", "N", "largest width * height of an image",
@@ -192,6 +197,27 @@ const std::vector<Setting>& server_settings() {
       {"min-image-side", "PORTRAIT3D_MIN_IMAGE_SIDE", "N", "smallest image width or height",
        [](C& c, S v) { c.min_image_side = int(parse_int(v, "min-image-side", 1, 4096)); },
        [=](const C& c) { return num(c.min_image_side); }},
+      // Both commands: the API checks an upload against them, a worker decodes under them.
+      {"max-video-bytes", "PORTRAIT3D_MAX_VIDEO_BYTES", "BYTES",
+       "largest driving video upload, e.g. 64M (larger: 413 video_too_large)",
+       [](C& c, S v) { c.video.max_bytes = parse_bytes(v, "max-video-bytes"); },
+       [=](const C& c) { return num(c.video.max_bytes); }, SettingScope::kBoth},
+      {"max-video-seconds", "PORTRAIT3D_MAX_VIDEO_SECONDS", "DURATION",
+       "longest driving video, e.g. 30s",
+       [](C& c, S v) {
+         c.video.max_seconds = parse_duration(v, "max-video-seconds");
+         if (c.video.max_seconds <= 0) bad("max-video-seconds", "must be over 0");
+       },
+       [](const C& c) { return show_duration(c.video.max_seconds); }, SettingScope::kBoth},
+      {"max-video-frames", "PORTRAIT3D_MAX_VIDEO_FRAMES", "N", "most frames of a driving video",
+       [](C& c, S v) { c.video.max_frames = int(parse_int(v, "max-video-frames", 1, 100000)); },
+       [=](const C& c) { return num(c.video.max_frames); }, SettingScope::kBoth},
+      {"max-video-pixels", "PORTRAIT3D_MAX_VIDEO_PIXELS", "N",
+       "largest width * height of a driving video's frames",
+       [](C& c, S v) {
+         c.video.max_pixels = parse_int(v, "max-video-pixels", 1024, int64_t(1) << 28);
+       },
+       [=](const C& c) { return num(c.video.max_pixels); }, SettingScope::kBoth},
       {"retention", "PORTRAIT3D_RETENTION", "DURATION",
        "finished jobs and their files are deleted after this, e.g. 7d",
        [](C& c, S v) { c.retention_s = parse_duration(v, "retention"); },

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "proto/job.h"
+
 namespace p3d::core {
 struct ImageLimits;
 }
@@ -29,6 +31,8 @@ struct ServerConfig {
   int64_t max_upload_bytes = 16 << 20;  // per image
   int64_t max_pixels = 40000000;        // per image, read from the header before decoding
   int min_image_side = 32;
+  // A driving video (reenactment): checked at upload, and the limits its job decodes under.
+  VideoLimits video;
   double retention_s = 7 * 86400.0;       // finished jobs and their files expire after this
   double shutdown_grace_s = 30;           // SIGTERM: running jobs get this long to finish
   double request_timeout_s = 30;          // socket read/write timeout of one request
@@ -49,6 +53,9 @@ struct ServerConfig {
 
 // The limits every uploaded image is checked against (pipeline/core/image_io.h).
 core::ImageLimits upload_image_limits(const ServerConfig& config);
+// The largest request body: two images, a driving video and the small parts, each at its own
+// limit. Only the part checks give a specific 413; this one keeps a body from growing unbounded.
+int64_t max_request_bytes(const ServerConfig& config);
 
 // Which commands take a setting.
 enum class SettingScope { kServe, kWorker, kBoth };

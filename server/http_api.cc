@@ -2,14 +2,19 @@
 
 #include <httplib.h>
 
+#include <stdlib.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <regex>
 #include <sstream>
 
 #include "pipeline/core/assets.h"
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/sha256.h"
+#include "pipeline/core/video_io.h"
 #include "proto/error.h"
 #include "proto/http_url.h"
 #include "proto/job.h"
@@ -81,7 +86,7 @@ std::string image_extension(core::ImageType type) {
   return type == core::ImageType::kJpeg ? "jpg" : core::image_type_name(type);
 }
 
-UploadedImage read_image(const ApiContext& ctx, const Request& req, const std::string& part) {
+UploadedFile read_image(const ApiContext& ctx, const Request& req, const std::string& part) {
   if (!req.has_file(part)) {
     throw Error(ErrorCode::kInvalidArgument, part + ": missing (a JPEG, PNG or WebP file)");
   }
@@ -99,6 +104,70 @@ UploadedImage read_image(const ApiContext& ctx, const Request& req, const std::s
   }
   const std::string extension = image_extension(core::sniff_image_type(bytes));
   return {std::move(bytes), extension};
+}
+
+// A copy of upload bytes in a temporary file, removed with this object: the video decoder
+// reads a file.
+class TempFile {
+ public:
+  explicit TempFile(const std::string& bytes) {
+    std::string name = (std::filesystem::temp_directory_path() / "p3d-upload-XXXXXX").string();
+    const int fd = mkstemp(name.data());
+    if (fd < 0) throw Error(ErrorCode::kInternal, "cannot create a temporary file for an upload");
+    path_ = name;
+    size_t written = 0;
+    while (written < bytes.size()) {
+      const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
+      if (n <= 0) break;
+      written += size_t(n);
+    }
+    ::close(fd);
+    if (written != bytes.size()) {
+      throw Error(ErrorCode::kInternal, "cannot write a temporary file for an upload");
+    }
+  }
+  ~TempFile() {
+    std::error_code ignored;
+    std::filesystem::remove(path_, ignored);
+  }
+  TempFile(const TempFile&) = delete;
+  TempFile& operator=(const TempFile&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// The driving video part, checked as images are: its size, then a whole decode under the
+// video limits, so a video that is not one, is damaged or is too long is refused here (422 /
+// 413 naming the part) instead of failing its job later. Whether a face is in it only the job
+// finds out. Frames are decoded small (the check needs none of their pixels) in a child
+// process, so a hostile file cannot hang or crash the server.
+std::optional<UploadedFile> read_video(const ApiContext& ctx, const Request& req, bool required) {
+  const std::string part = "driving";
+  if (!req.has_file(part)) {
+    if (required)
+      throw Error(ErrorCode::kInvalidArgument, part + ": missing (an MP4, MOV or WebM video)");
+    return std::nullopt;
+  }
+  std::string bytes = req.get_file_value(part).content;
+  const VideoLimits& limits = ctx.config.video;
+  if (int64_t(bytes.size()) > limits.max_bytes) {
+    throw Error(ErrorCode::kVideoTooLarge, part + ": " + std::to_string(bytes.size()) +
+                                               " bytes; the limit is " +
+                                               std::to_string(limits.max_bytes));
+  }
+  const core::VideoType type = core::sniff_video_type(bytes);
+  try {
+    const TempFile file(bytes);
+    core::VideoDecodeOptions options;
+    options.max_side = 64;
+    options.timeout_seconds = 60;
+    core::read_video_file(file.path(), "video", limits, options);
+  } catch (const Error& e) {
+    throw Error(e.code(), part + ": " + e.what());
+  }
+  return UploadedFile{std::move(bytes), type == core::VideoType::kMatroska ? "webm" : "mp4"};
 }
 
 // A webhook this server will call: it can sign the calls, and the host is not internal
@@ -229,23 +298,9 @@ Error not_found(const std::string& id) {
 
 // --- handlers ---------------------------------------------------------------------------------
 
-void post_job(ApiContext& ctx, const Request& req, Response& res) {
-  if (!req.is_multipart_form_data()) {
-    throw Error(ErrorCode::kUnsupportedMediaType,
-                "the body must be multipart/form-data with parts content, style and params");
-  }
-  for (const auto& part : req.files) {
-    if (part.first != "content" && part.first != "style" && part.first != "params") {
-      throw Error(ErrorCode::kInvalidArgument, part.first + ": unknown form part");
-    }
-  }
-  Submission s;
-  s.owner = owner_of(ctx, req).value_or("");
-  s.idempotency_key = idempotency_key(req);
-  s.params = read_params(ctx, req);
-  s.content = read_image(ctx, req, "content");
-  s.style = read_image(ctx, req, "style");
-  auto [job, created] = ctx.runner.submit(std::move(s));
+// The answer to an accepted submission: 202 with the job and its Location, or (Prefer: wait=N)
+// 201 with the job once it has ended within N seconds.
+void send_accepted(ApiContext& ctx, const Request& req, Response& res, JobView job, bool created) {
   res.set_header("Location", job_path(job.id));
   if (!created) res.set_header("Idempotent-Replayed", "true");
   // Prefer: wait=N holds this HTTP thread; at most half of them wait, so polls still get
@@ -260,6 +315,45 @@ void post_job(ApiContext& ctx, const Request& req, Response& res) {
     ctx.waiting_submissions.fetch_sub(1);
   }
   send_json(res, status, job_to_json(job));
+}
+
+// Refuses a body that is not multipart or has a part other than `parts`.
+void check_parts(const Request& req, const std::vector<std::string>& parts,
+                 const std::string& described) {
+  if (!req.is_multipart_form_data()) {
+    throw Error(ErrorCode::kUnsupportedMediaType,
+                "the body must be multipart/form-data with " + described);
+  }
+  for (const auto& part : req.files) {
+    if (std::find(parts.begin(), parts.end(), part.first) == parts.end()) {
+      throw Error(ErrorCode::kInvalidArgument, part.first + ": unknown form part");
+    }
+  }
+}
+
+void post_job(ApiContext& ctx, const Request& req, Response& res) {
+  check_parts(req, {"content", "style", "params", "driving"},
+              "parts content, style, params and (optionally) driving");
+  Submission s;
+  s.owner = owner_of(ctx, req).value_or("");
+  s.idempotency_key = idempotency_key(req);
+  s.params = read_params(ctx, req);
+  s.content = read_image(ctx, req, "content");
+  s.style = read_image(ctx, req, "style");
+  s.driving = read_video(ctx, req, false);
+  auto [job, created] = ctx.runner.submit(std::move(s));
+  send_accepted(ctx, req, res, std::move(job), created);
+}
+
+// A succeeded stylization animated again by another driving video, without its texture stage.
+void post_animation(ApiContext& ctx, const Request& req, Response& res) {
+  check_parts(req, {"driving"}, "the part driving");
+  Submission s;
+  s.owner = owner_of(ctx, req).value_or("");
+  s.idempotency_key = idempotency_key(req);
+  s.driving = read_video(ctx, req, true);
+  auto [job, created] = ctx.runner.animate(req.matches[1], owner_of(ctx, req), std::move(s));
+  send_accepted(ctx, req, res, std::move(job), created);
 }
 
 void get_job(ApiContext& ctx, const Request& req, Response& res) {
@@ -434,7 +528,7 @@ void job_events(ApiContext& ctx, const Request& req, Response& res) {
 }
 
 // What a client needs to build a submission form: whether a key is needed, the upload limits
-// every image is checked against, and each parameter's default and range.
+// every image and driving video is checked against, and each parameter's default and range.
 void get_limits(ApiContext& ctx, Response& res) {
   send_json(res, 200,
             {{"api_key_required", !ctx.config.api_keys.empty()},
@@ -443,6 +537,12 @@ void get_limits(ApiContext& ctx, Response& res) {
                {"max_pixels", ctx.config.max_pixels},
                {"min_side", ctx.config.min_image_side},
                {"media_types", {"image/jpeg", "image/png", "image/webp"}}}},
+             {"video",
+              {{"max_bytes", ctx.config.video.max_bytes},
+               {"max_seconds", ctx.config.video.max_seconds},
+               {"max_frames", ctx.config.video.max_frames},
+               {"max_pixels", ctx.config.video.max_pixels},
+               {"media_types", {"video/mp4", "video/quicktime", "video/webm"}}}},
              {"params", job_params_form()}});
 }
 
@@ -548,7 +648,7 @@ httplib::Server::HandlerResponse on_error(const ApiContext& ctx, const Request& 
   std::string detail = "no route " + req.method + " " + req.path;
   if (code == ErrorCode::kPayloadTooLarge) {
     detail = "the request body is over the limit of " +
-             std::to_string(2 * ctx.config.max_upload_bytes + (1 << 20)) + " bytes";
+             std::to_string(max_request_bytes(ctx.config)) + " bytes";
   } else if (res.status == 400) {
     detail =
         "the HTTP request is malformed: its request line, headers or multipart body could "
@@ -591,6 +691,7 @@ void register_routes(httplib::Server& http, ApiContext& ctx, Routes routes) {
     const std::string job = std::string("/v1/jobs/") + kJobId;
     http.Post("/v1/jobs", route(post_job));
     http.Get("/v1/jobs", route(list_jobs));
+    http.Post(job + "/animations", route(post_animation));
     http.Get(job, route(get_job));
     http.Delete(job, route(delete_job));
     http.Get(job + "/events", route(job_events));

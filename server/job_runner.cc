@@ -107,23 +107,29 @@ void JobRunner::recover() {
   if (queued > 0) spdlog::info("recovered {} queued jobs", queued);
 }
 
-std::pair<JobView, bool> JobRunner::submit(Submission s) {
-  if (!s.idempotency_key.empty()) {
-    if (auto existing = store_.find_idempotent(s.owner, s.idempotency_key)) {
-      return {to_view(*existing), false};
-    }
-  }
-  if (!accepting_) throw Error(ErrorCode::kUnavailable, "the server is shutting down");
+std::optional<JobView> JobRunner::replayed(const Submission& s) {
+  if (s.idempotency_key.empty()) return std::nullopt;
+  const std::optional<JobRecord> existing = store_.find_idempotent(s.owner, s.idempotency_key);
+  if (!existing) return std::nullopt;
+  return to_view(*existing);
+}
+
+JobRecord JobRunner::new_record(Submission& s, std::vector<InputFile>& inputs) {
   JobRecord job;
   job.id = random_hex(16);
   job.owner = s.owner;
   job.idempotency_key = s.idempotency_key;
   job.params = s.params;
-  job.content_file = "content." + s.content.extension;
-  job.style_file = "style." + s.style.extension;
   job.created_ms = unix_ms_now();
-  const std::vector<InputFile> inputs{{job.content_file, std::move(s.content.bytes)},
-                                      {job.style_file, std::move(s.style.bytes)}};
+  if (s.driving) {
+    job.driving_file = "driving." + s.driving->extension;
+    inputs.push_back({job.driving_file, std::move(s.driving->bytes)});
+  }
+  return job;
+}
+
+std::pair<JobView, bool> JobRunner::insert(JobRecord& job, const std::vector<InputFile>& inputs) {
+  if (!accepting_) throw Error(ErrorCode::kUnavailable, "the server is shutting down");
   switch (store_.insert(job, inputs, options_.queue_size)) {
     case InsertOutcome::kQueueFull:
       throw Error(ErrorCode::kQueueFull, "the queue holds " + std::to_string(options_.queue_size) +
@@ -134,8 +140,72 @@ std::pair<JobView, bool> JobRunner::submit(Submission s) {
       break;
   }
   LogJobScope scope(job.id);
-  spdlog::info("job accepted");
+  spdlog::info("{} job accepted", job.kind);
   return {to_view(job), true};
+}
+
+std::pair<JobView, bool> JobRunner::submit(Submission s) {
+  if (std::optional<JobView> earlier = replayed(s)) return {*earlier, false};
+  std::vector<InputFile> inputs;
+  JobRecord job = new_record(s, inputs);
+  job.content_file = "content." + s.content.extension;
+  job.style_file = "style." + s.style.extension;
+  inputs.push_back({job.content_file, std::move(s.content.bytes)});
+  inputs.push_back({job.style_file, std::move(s.style.bytes)});
+  return insert(job, inputs);
+}
+
+std::pair<JobView, bool> JobRunner::animate(const std::string& parent_id,
+                                            const std::optional<std::string>& owner, Submission s) {
+  // Before the parent is looked at: a replay gets its job even if the parent is gone since.
+  if (std::optional<JobView> earlier = replayed(s)) return {*earlier, false};
+  const std::optional<JobRecord> parent = store_.get(parent_id);
+  if (!parent || (owner && parent->owner != *owner)) {
+    throw Error(ErrorCode::kNotFound, "no job " + parent_id);
+  }
+  if (parent->kind == kAnimationJob) {
+    throw Error(ErrorCode::kInvalidArgument, "job " + parent_id +
+                                                 " is itself an animation; animate its parent " +
+                                                 parent->parent + " instead");
+  }
+  if (parent->state != JobState::kSucceeded) {
+    throw Error(ErrorCode::kConflict,
+                "job " + parent_id + " is " + job_state_name(parent->state) +
+                    (is_terminal(parent->state) ? "; only a succeeded stylization can be animated"
+                                                : "; animate it once it has succeeded"));
+  }
+  std::vector<InputFile> inputs;
+  // The two files an animation starts from, read from the parent's published artifacts, so
+  // this works wherever the parent ran (a shared store keeps them in the database).
+  for (const char* name : {"rig.json", "texture.png"}) {
+    const auto found = std::find_if(parent->artifacts.begin(), parent->artifacts.end(),
+                                    [&](const ArtifactInfo& a) { return a.name == name; });
+    if (found == parent->artifacts.end()) {
+      throw Error(ErrorCode::kInvalidArgument,
+                  "job " + parent_id + " has no " + name +
+                      " (it was made by an older version of the service); stylize its images "
+                      "again to animate them");
+    }
+    InputFile file{name, ""};
+    file.bytes.reserve(size_t(found->size));
+    store_.read_file(parent_id, JobStore::FileKind::kArtifact, name, 0, found->size,
+                     [&file](const char* data, size_t size) {
+                       file.bytes.append(data, size);
+                       return true;
+                     });
+    inputs.push_back(std::move(file));
+  }
+  // The parent's parameters tell what is animated; its webhook was for the parent alone.
+  JobParams params = parse_job_params(parent->params);
+  params.webhook.clear();
+  params.webhook_events_filter = JobParams{}.webhook_events_filter;
+  s.params = job_params_to_json(params);
+  JobRecord job = new_record(s, inputs);
+  job.kind = kAnimationJob;
+  job.parent = parent_id;
+  job.content_file = inputs[0].name;
+  job.style_file = inputs[1].name;
+  return insert(job, inputs);
 }
 
 JobView JobRunner::to_view(const JobRecord& r) {
@@ -327,8 +397,15 @@ void JobRunner::run_job(const JobRecord& job, const std::shared_ptr<Running>& ru
     const WorkPaths paths = store_.prepare_work(job);
     work = paths.work_dir;
     JobInput input;
-    input.content_image = paths.content;
-    input.style_image = paths.style;
+    if (job.kind == kAnimationJob) {
+      input.rig = paths.content;  // rig.json and texture.png (JobRecord::content_file)
+      input.texture = paths.style;
+    } else {
+      input.content_image = paths.content;
+      input.style_image = paths.style;
+    }
+    input.driving_video = paths.driving;
+    input.driving_limits = options_.video_limits;
     input.params = parse_job_params(job.params);
     input.output_dir = work;
     spdlog::info("job started, attempt {}", job.attempts);

@@ -37,19 +37,21 @@ struct RunnerOptions {
   // The store is this process's alone (embedded): every running job found at start is left
   // over from a previous process. Otherwise only lapsed leases are.
   bool exclusive_store = true;
+  VideoLimits video_limits;  // what a job's driving video may be, as the pipeline decodes it
 };
 
-// An image already checked by the HTTP layer.
-struct UploadedImage {
+// An image or a video already checked by the HTTP layer.
+struct UploadedFile {
   std::string bytes;
-  std::string extension;  // "jpg", "png", "webp" (from the sniffed type)
+  std::string extension;  // from the sniffed type: "jpg", "png", "webp"; "mp4", "webm"
 };
 
 struct Submission {
   std::string owner;
   std::string idempotency_key;
-  nlohmann::json params;  // normalised JobParams
-  UploadedImage content, style;
+  nlohmann::json params;        // normalised JobParams; an animation takes its parent's
+  UploadedFile content, style;  // unused by animate(), which copies the parent's result
+  std::optional<UploadedFile> driving;
 };
 
 class JobRunner {
@@ -65,6 +67,13 @@ class JobRunner {
   // Accepts a job; returns it and whether it is new (false: an Idempotency-Key replay).
   // Throws p3d::Error(kQueueFull) when the queue is full, kUnavailable when shutting down.
   std::pair<JobView, bool> submit(Submission submission);
+  // Accepts an animation job of `parent` by the submission's driving video: the parent must
+  // be a succeeded stylization that `owner` may see (nullopt = anyone); its rig.json and
+  // texture.png are copied, through the store, into the new job's inputs. Throws
+  // p3d::Error(kNotFound) for no such job, kConflict when it has not succeeded,
+  // kInvalidArgument when it cannot be animated, and what submit throws.
+  std::pair<JobView, bool> animate(const std::string& parent,
+                                   const std::optional<std::string>& owner, Submission submission);
   // nullopt when there is no such job or `owner` may not see it (nullopt owner = anyone).
   std::optional<JobView> view(const std::string& id, const std::optional<std::string>& owner);
   std::vector<JobView> list(const std::optional<std::string>& owner,
@@ -114,6 +123,11 @@ class JobRunner {
   void worker_loop(int index);
   void janitor_loop();
   void heartbeat_loop();
+  // The Idempotency-Key's earlier job, if the submission has a key that was used before.
+  std::optional<JobView> replayed(const Submission& s);
+  // A new queued record of the submission, its inputs and the driving video's (if any).
+  JobRecord new_record(Submission& s, std::vector<InputFile>& inputs);
+  std::pair<JobView, bool> insert(JobRecord& job, const std::vector<InputFile>& inputs);
   void run_job(const JobRecord& job, const std::shared_ptr<Running>& running);
   // Publishes the pictures whose version is above `published_up_to` (JobProgress::pictures).
   void publish_pictures(const std::string& id, const std::vector<LivePicture>& pictures,

@@ -17,6 +17,7 @@ const std::vector<double> kBuckets = {0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60, 120
 std::string route_of(const std::string& path) {
   static const std::regex job(R"(/v1/jobs/[^/]+)");
   static const std::regex events(R"(/v1/jobs/[^/]+/events)");
+  static const std::regex animations(R"(/v1/jobs/[^/]+/animations)");
   static const std::regex artifact(R"(/v1/jobs/[^/]+/artifacts/.+)");
   if (path == "/v1/jobs" || path == "/v1/limits" || path == "/healthz" || path == "/readyz" ||
       path == "/metrics") {
@@ -24,6 +25,7 @@ std::string route_of(const std::string& path) {
   }
   if (std::regex_match(path, job)) return "/v1/jobs/{id}";
   if (std::regex_match(path, events)) return "/v1/jobs/{id}/events";
+  if (std::regex_match(path, animations)) return "/v1/jobs/{id}/animations";
   if (std::regex_match(path, artifact)) return "/v1/jobs/{id}/artifacts/{name}";
   if (is_web_path(path)) return "web";
   return "other";

@@ -18,6 +18,7 @@ constexpr std::pair<ErrorCode, int> kStatuses[] = {
     {ErrorCode::kQueueFull, 429},       {ErrorCode::kUnavailable, 503},
     {ErrorCode::kInterrupted, 500},     {ErrorCode::kBadRequest, 400},
     {ErrorCode::kInvalidVideo, 422},    {ErrorCode::kVideoTooLarge, 413},
+    {ErrorCode::kConflict, 409},
 };
 
 }  // namespace

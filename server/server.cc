@@ -53,6 +53,7 @@ void Server::start() {
   options.retention_s = config_.retention_s;
   options.lease_s = config_.lease_s;
   options.exclusive_store = !shared;
+  options.video_limits = config_.video;
   runner_ = std::make_unique<JobRunner>(*store_, job_fn_, options, *metrics_);
   runner_->start();
   // Every process delivers the outbox, so it drains while any of them lives.
@@ -73,8 +74,8 @@ void Server::start() {
   // A response goes out in more than one send (headers, then body); with Nagle's algorithm the
   // second waits for the client's delayed ACK, ~40 ms on every reused connection.
   http_->set_tcp_nodelay(true);
-  // Two images and the params part; each image is checked against the limit on its own.
-  http_->set_payload_max_length(size_t(2 * config_.max_upload_bytes + (1 << 20)));
+  // Each part is checked against its own limit; this bounds the whole body.
+  http_->set_payload_max_length(size_t(max_request_bytes(config_)));
   context_.reset(new ApiContext{config_, *store_, *runner_, *metrics_, readiness_});
   register_routes(*http_, *context_, role_ == Role::kApi ? Routes::kApi : Routes::kHealth);
   const std::string host = role_ == Role::kApi ? config_.host : config_.health_host;

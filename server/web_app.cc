@@ -16,7 +16,7 @@ namespace fs = std::filesystem;
 const char* const kWebContentSecurityPolicy =
     "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; "
     "style-src 'self' 'sha256-PXtZZkJMMyc18o/DN1ZEFOJ2qEGq95IQbVaJFMOXOb0='; "
-    "img-src 'self' blob: data:; "
+    "img-src 'self' blob: data:; media-src 'self' blob:; "
     "connect-src 'self' blob: data:; worker-src 'self' blob:; object-src 'none'; "
     "base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 

@@ -90,6 +90,8 @@ std::string interrupted_message(int attempts, int max_attempts) {
 JobView job_view(const JobRecord& r) {
   JobView v;
   v.id = r.id;
+  v.kind = r.kind;
+  v.parent = r.parent;
   v.state = r.state;
   v.stage = r.stage;
   v.version = r.version;

@@ -37,7 +37,13 @@ struct JobRecord {
   bool cancel_requested = false;
   std::string worker;                                // holder of the lease while running
   nlohmann::json params = nlohmann::json::object();  // normalised JobParams
-  std::string content_file, style_file;              // names of the two input files
+  std::string kind = kStylizeJob;                    // kStylizeJob or kAnimationJob
+  std::string parent;                                // an animation's animated job; else ""
+  // Names of the input files. A stylization's two images are content_file and style_file; an
+  // animation keeps the parent's rig.json and texture.png in the same two slots (its names
+  // say which is which), so both kinds share one schema and one file path through the store.
+  std::string content_file, style_file;
+  std::string driving_file;  // the driving video; "" = none
   int attempts = 0;
   std::optional<JobFailure> error;
   nlohmann::json stage_seconds = nlohmann::json::object();
@@ -46,7 +52,7 @@ struct JobRecord {
 };
 
 struct InputFile {
-  std::string name;  // the record's content_file or style_file
+  std::string name;  // the record's content_file, style_file or driving_file
   std::string bytes;
 };
 
@@ -54,8 +60,9 @@ enum class InsertOutcome { kInserted, kDuplicate, kQueueFull };
 
 // Where a claimed job's pipeline reads its inputs and writes its outputs (local paths).
 struct WorkPaths {
-  std::filesystem::path content, style;
-  std::filesystem::path work_dir;  // exists and is empty
+  std::filesystem::path content, style;  // an animation: its rig.json and texture.png
+  std::filesystem::path driving;         // empty without a driving video
+  std::filesystem::path work_dir;        // exists and is empty
 };
 
 struct Finish {

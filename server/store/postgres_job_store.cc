@@ -24,7 +24,8 @@ constexpr int64_t kJanitorLock = 0x70336403;
 constexpr const char* kColumns =
     "seq, id, owner, COALESCE(idempotency_key, ''), state, stage, params, content_file, "
     "style_file, attempts, error_code, error_message, stage_seconds, artifacts, created_ms, "
-    "started_ms, finished_ms, progress, version, cancel_requested, worker, live";
+    "started_ms, finished_ms, progress, version, cancel_requested, worker, live, kind, parent, "
+    "driving_file";
 
 // One step per release that changed the schema; see SqliteJobStore for the rules.
 const char* const kMigrations[] = {
@@ -61,6 +62,10 @@ const char* const kMigrations[] = {
     " WHERE state = 'pending';"
     "CREATE INDEX webhook_deliveries_settled ON webhook_deliveries(settled_ms)"
     " WHERE state <> 'pending';",
+    // 3: driving videos and animation jobs (an older job is a stylization without a video).
+    "ALTER TABLE jobs ADD COLUMN kind TEXT NOT NULL DEFAULT 'stylize',"
+    " ADD COLUMN parent TEXT NOT NULL DEFAULT '',"
+    " ADD COLUMN driving_file TEXT NOT NULL DEFAULT '';",
 };
 
 JobRecord to_record(const pqxx::row& row) {
@@ -87,6 +92,9 @@ JobRecord to_record(const pqxx::row& row) {
   r.cancel_requested = row[19].as<bool>();
   r.worker = row[20].as<std::string>();
   r.live = json::parse(row[21].as<std::string>());
+  r.kind = row[22].as<std::string>();
+  r.parent = row[23].as<std::string>();
+  r.driving_file = row[24].as<std::string>();
   return r;
 }
 
@@ -364,10 +372,11 @@ InsertOutcome PostgresJobStore::insert(JobRecord& job, const std::vector<InputFi
     if (queued.as<int64_t>() >= max_queued) return InsertOutcome::kQueueFull;
     job = *first_record(tx.exec_params(
         "INSERT INTO jobs (id, owner, idempotency_key, state, params, content_file, style_file,"
-        " created_ms) VALUES ($1, $2, NULLIF($3, ''), 'queued', $4, $5, $6, $7) RETURNING " +
+        " created_ms, kind, parent, driving_file)"
+        " VALUES ($1, $2, NULLIF($3, ''), 'queued', $4, $5, $6, $7, $8, $9, $10) RETURNING " +
             std::string(kColumns),
         job.id, job.owner, job.idempotency_key, job.params.dump(), job.content_file, job.style_file,
-        job.created_ms));
+        job.created_ms, job.kind, job.parent, job.driving_file));
     for (const InputFile& file : inputs) {
       std::istringstream in(file.bytes);
       put_chunks(tx, job.id, "input", file.name, in);
@@ -709,7 +718,8 @@ WorkPaths PostgresJobStore::prepare_work(const JobRecord& job) {
   fs::create_directories(dir / "work");
   pool_->with([&](pqxx::connection& c) {
     pqxx::nontransaction q(c);
-    for (const std::string& name : {job.content_file, job.style_file}) {
+    for (const std::string& name : {job.content_file, job.style_file, job.driving_file}) {
+      if (name.empty()) continue;  // no driving video
       std::ofstream out(dir / "input" / name, std::ios::binary | std::ios::trunc);
       // One chunk per query: a large input never sits whole in memory.
       for (int chunk = 0;; ++chunk) {
@@ -727,7 +737,8 @@ WorkPaths PostgresJobStore::prepare_work(const JobRecord& job) {
       if (!out.flush()) throw Error(ErrorCode::kInternal, "cannot write the job's " + name);
     }
   });
-  return {dir / "input" / job.content_file, dir / "input" / job.style_file, dir / "work"};
+  return {dir / "input" / job.content_file, dir / "input" / job.style_file,
+          job.driving_file.empty() ? fs::path() : dir / "input" / job.driving_file, dir / "work"};
 }
 
 void PostgresJobStore::publish_live_file(const std::string& id, const std::string& name) {

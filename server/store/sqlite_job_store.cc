@@ -21,7 +21,7 @@ using Value = std::variant<std::nullptr_t, int64_t, double, std::string>;
 constexpr const char* kColumns =
     "seq, id, owner, idempotency_key, state, stage, params, content_file, style_file, attempts, "
     "error_code, error_message, stage_seconds, artifacts, created_ms, started_ms, finished_ms, "
-    "progress, version, cancel_requested, worker, live";
+    "progress, version, cancel_requested, worker, live, kind, parent, driving_file";
 
 // The schema, one step per release that changed it; applied in order and recorded in
 // schema_migrations, so a database of any earlier release is upgraded when opened. A database
@@ -59,6 +59,10 @@ const char* const kMigrations[] = {
     " WHERE state = 'pending';"
     "CREATE INDEX webhook_deliveries_settled ON webhook_deliveries(settled_ms)"
     " WHERE state <> 'pending';",
+    // 4: driving videos and animation jobs (an older job is a stylization without a video).
+    "ALTER TABLE jobs ADD COLUMN kind TEXT NOT NULL DEFAULT 'stylize';"
+    "ALTER TABLE jobs ADD COLUMN parent TEXT NOT NULL DEFAULT '';"
+    "ALTER TABLE jobs ADD COLUMN driving_file TEXT NOT NULL DEFAULT '';",
 };
 
 // A prepared statement with positional binds; finalised on scope exit.
@@ -119,6 +123,9 @@ class Statement {
     r.cancel_requested = integer(19) != 0;
     r.worker = text(20);
     r.live = json::parse(text(21));
+    r.kind = text(22);
+    r.parent = text(23);
+    r.driving_file = text(24);
     return r;
   }
 
@@ -313,10 +320,12 @@ InsertOutcome SqliteJobStore::insert(JobRecord& job, const std::vector<InputFile
       for (const InputFile& file : inputs) write_file_atomic(input / file.name, file.bytes);
       run(db_,
           "INSERT INTO jobs (id, owner, idempotency_key, state, params, content_file,"
-          " style_file, created_ms, version) VALUES (?, ?, ?, 'queued', ?, ?, ?, ?, 1)",
+          " style_file, created_ms, version, kind, parent, driving_file)"
+          " VALUES (?, ?, ?, 'queued', ?, ?, ?, ?, 1, ?, ?, ?)",
           {job.id, job.owner,
            job.idempotency_key.empty() ? Value(nullptr) : Value(job.idempotency_key),
-           job.params.dump(), job.content_file, job.style_file, job.created_ms});
+           job.params.dump(), job.content_file, job.style_file, job.created_ms, job.kind,
+           job.parent, job.driving_file});
     } catch (...) {
       remove_job_files(job.id);
       throw;
@@ -639,7 +648,8 @@ WorkPaths SqliteJobStore::prepare_work(const JobRecord& job) {
   const fs::path dir = job_dir(job.id);
   fs::remove_all(dir / "work");
   fs::create_directories(dir / "work");
-  return {dir / "input" / job.content_file, dir / "input" / job.style_file, dir / "work"};
+  return {dir / "input" / job.content_file, dir / "input" / job.style_file,
+          job.driving_file.empty() ? fs::path() : dir / "input" / job.driving_file, dir / "work"};
 }
 
 void SqliteJobStore::publish_live_file(const std::string&, const std::string&) {
