@@ -53,6 +53,11 @@ p3d_add_test(p3d_web_app_test SANITIZE
   SOURCES web_app_test.cc
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
 
+# Driving videos and animation jobs over HTTP, in both store modes.
+p3d_add_test(p3d_driving_test POSTGRES
+  SOURCES driving_test.cc
+  LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
+
 # Webhooks (signed calls checked by the npm standardwebhooks reference in a Node receiver) and
 # Prefer: wait, in both store modes. Without node the receiver cannot run and the cases skip.
 set(p3d_webhook_node "")

@@ -44,6 +44,7 @@ class ServerTest : public ::testing::Test {
     c.worker_threads = 1;
     c.queue_size = 8;
     c.max_upload_bytes = 1 << 20;
+    c.video.max_bytes = 1 << 20;  // a body may hold 4 MiB: two images, a video and 1 MiB
     c.shutdown_grace_s = 2;
     if (adjust) adjust(c);
     server_ = std::make_unique<Server>(c, std::move(fn), std::move(ready));
@@ -223,7 +224,8 @@ TEST_F(ServerTest, JobRunsAndServesItsArtifactsWithETags) {
   EXPECT_TRUE(job["stage_seconds"].contains("texture"));
   std::set<std::string> names;
   for (const json& a : job["artifacts"]) names.insert(a["name"].get<std::string>());
-  EXPECT_EQ(names, (std::set<std::string>{"model.glb", "result.json", "views/0.png"}));
+  EXPECT_EQ(names, (std::set<std::string>{"model.glb", "result.json", "views/0.png", "rig.json",
+                                          "texture.png"}));
 
   auto glb = client_->Get(("/v1/jobs/" + id + "/artifacts/model.glb").c_str());
   ASSERT_TRUE(glb);
@@ -396,7 +398,7 @@ TEST_F(ServerTest, EveryBadInputGetsItsDocumentedStatus) {
                  "invalid_image", "content");
   expect_problem(client_->Post("/v1/jobs", job_form("", std::string(1 << 20, 'x') + png, png)), 413,
                  "payload_too_large", "content");
-  expect_problem(client_->Post("/v1/jobs", job_form("", std::string(3 << 20, 'x'), png)), 413,
+  expect_problem(client_->Post("/v1/jobs", job_form("", std::string(5 << 20, 'x'), png)), 413,
                  "payload_too_large");
   expect_problem(client_->Post("/v1/jobs", job_form("{not json")), 422, "invalid_argument",
                  "params");
