@@ -89,6 +89,15 @@ paths:
         Images are identified from their bytes (JPEG, PNG or WebP), never from the file name
         or the declared type. The pixel count is checked from the header before decoding.
 
+        An optional `driving` video (MP4, MOV or WebM, also identified from its bytes) animates
+        the result (reenactment): `model.glb` then carries morph targets and the animations
+        `reenactment` and `expression:NAME`, and the job also publishes `reenactment.webm` and
+        `rig.json`. The video is decoded whole at upload under the limits of `GET /v1/limits`
+        (`video`): over `max_bytes`, `max_seconds`, `max_frames` or `max_pixels` answers 413
+        `video_too_large`, a file that is not a video or cannot be decoded 422 `invalid_video`,
+        both with `field` driving. A video in which no frame shows a face fails the job with
+        `no_face`; frames without a face are skipped and counted in `result.json`.
+
         With `Prefer: wait=N` (RFC 7240, N seconds, at most 60) the request waits for the job:
         `201` with the ended job (succeeded, failed or canceled) when it ends within N seconds,
         else the usual `202` with the job as it is then. Both carry `Preference-Applied:
@@ -117,6 +126,7 @@ paths:
                 content: {type: string, contentMediaType: application/octet-stream, description: The photo (JPEG, PNG or WebP).}
                 style: {type: string, contentMediaType: application/octet-stream, description: The artwork (JPEG, PNG or WebP).}
                 params: {$ref: '#/components/schemas/JobParams'}
+                driving: {type: string, contentMediaType: application/octet-stream, description: 'Optional: a driving video (MP4, MOV or WebM) that animates the result.'}
             encoding:
               params: {contentType: application/json}
       responses:
@@ -203,6 +213,78 @@ paths:
         '204': {description: The finished job and its files were deleted.}
         '401': {$ref: '#/components/responses/Problem'}
         '404': {$ref: '#/components/responses/Problem'}
+  /v1/jobs/{id}/animations:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    post:
+      operationId: animateJob
+      summary: Animate a finished stylization again by another driving video
+      description: |
+        Creates a job of kind `animation` whose `parent` is `{id}`: it starts from the parent's
+        `rig.json` and `texture.png` (copied when the animation is accepted, so deleting the
+        parent later does not affect it) and skips the texture stage. It publishes
+        `model.glb` (the parent's mesh and texture with the new motion), `reenactment.webm`
+        and `animation.json`. `{id}` must be a succeeded stylization visible to the caller:
+        unknown (or another key's) is 404, one that has not succeeded (queued, running,
+        failed, canceled) is 409 `conflict`, an animation job or a job without `rig.json` is
+        422 `invalid_argument`. The video is checked as for `POST /v1/jobs`. Idempotency-Key,
+        `Prefer: wait` and the queue's limit (429) work as they do there; the job takes the
+        parent's `params` without its webhook.
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: A retried POST with the same key (and API key) returns the same job.
+          schema: {type: string, minLength: 1, maxLength: 255, pattern: '^[\x21-\x7e]+$'}
+        - name: Prefer
+          in: header
+          required: false
+          description: '`wait=N`: answer when the job ends, waiting at most N seconds (N <= 60).'
+          schema: {type: string, examples: ['wait=30']}
+      requestBody:
+        required: true
+        content:
+          multipart/form-data:
+            schema:
+              type: object
+              required: [driving]
+              additionalProperties: false
+              properties:
+                driving: {type: string, contentMediaType: application/octet-stream, description: The driving video (MP4, MOV or WebM).}
+      responses:
+        '201':
+          description: 'Prefer: wait=N and the job ended within N seconds: the ended job.'
+          headers:
+            Location: {description: The job's URL., required: true, schema: {type: string}}
+            Preference-Applied: {description: The wait that was applied., required: true, schema: {type: string, pattern: '^wait=[0-9]+$'}}
+            Idempotent-Replayed: {description: '"true" when an earlier job was returned.', schema: {type: string, const: 'true'}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '202':
+          description: Accepted (or, with a reused Idempotency-Key, the earlier job).
+          headers:
+            Location: {description: The new job's URL., required: true, schema: {type: string}}
+            Preference-Applied: {description: 'With Prefer: wait=N, the wait that was applied (the job had not ended by then).', schema: {type: string, pattern: '^wait=[0-9]+$'}}
+            Idempotent-Replayed: {description: '"true" when an earlier job was returned.', schema: {type: string, const: 'true'}}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '400': {$ref: '#/components/responses/Problem'}
+        '401': {$ref: '#/components/responses/Problem'}
+        '404': {$ref: '#/components/responses/Problem'}
+        '409': {$ref: '#/components/responses/Problem'}
+        '413': {$ref: '#/components/responses/Problem'}
+        '415': {$ref: '#/components/responses/Problem'}
+        '422': {$ref: '#/components/responses/Problem'}
+        '429':
+          description: The queue is full (code queue_full).
+          headers:
+            Retry-After: {description: Seconds to wait., required: true, schema: {type: integer, minimum: 1}}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '503': {$ref: '#/components/responses/Problem'}
   /v1/jobs/{id}/events:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -238,7 +320,7 @@ paths:
       - name: name
         in: path
         required: true
-        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png]}
+        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png, rig.json, reenactment.webm, animation.json]}
       - $ref: '#/components/parameters/IfNoneMatch'
       - $ref: '#/components/parameters/Range'
     get:
@@ -250,6 +332,13 @@ paths:
         the texture replaced every few iterations) are served with `Cache-Control: private,
         no-cache` and an `ETag` of the bytes sent. Once the job has succeeded they are
         artifacts like the others.
+
+        With a driving video: `reenactment.webm` (VP8; each frame the driving frame on the
+        left and the stylized head with its pose and expression on the right), `model.glb`
+        with morph targets and animations, and `result.json`'s `reenactment` (frames, frames
+        without a face, fps, the morph targets' names). Every stylization has `rig.json`, what
+        an animation starts from. An animation job has `model.glb`, `reenactment.webm` and
+        `animation.json` (its `reenactment` record).
       responses:
         '200': {$ref: '#/components/responses/Artifact'}
         '206': {$ref: '#/components/responses/PartialArtifact'}
@@ -360,6 +449,8 @@ components:
           schema: {type: string, contentMediaType: image/png}
         application/json:
           schema: {}
+        video/webm:
+          schema: {type: string, contentMediaType: video/webm}
     PartialArtifact:
       description: The requested bytes of the file (Range).
       headers:
@@ -372,6 +463,8 @@ components:
           schema: {type: string, contentMediaType: image/png}
         application/json:
           schema: {}
+        video/webm:
+          schema: {type: string, contentMediaType: video/webm}
     NotModified:
       description: The If-None-Match ETag matches.
       headers:
@@ -439,18 +532,24 @@ components:
       additionalProperties: false
       required: [name, href, media_type, size, etag]
       properties:
-        name: {type: string, pattern: '^(model\.glb|texture\.png|texture_content\.png|views\.png|result\.json|landmarks\.json|preview\.png|landmarks_content\.png|landmarks_style\.png|views/(0|[1-9][0-9]{0,2})\.png)$'}
+        name: {type: string, pattern: '^(model\.glb|texture\.png|texture_content\.png|views\.png|result\.json|landmarks\.json|preview\.png|landmarks_content\.png|landmarks_style\.png|rig\.json|reenactment\.webm|animation\.json|views/(0|[1-9][0-9]{0,2})\.png)$'}
         href: {type: string}
-        media_type: {type: string, enum: [model/gltf-binary, image/png, application/json]}
+        media_type: {type: string, enum: [model/gltf-binary, image/png, application/json, video/webm]}
         size: {type: integer, minimum: 0}
         etag: {type: string}
     Job:
       type: object
       additionalProperties: false
-      required: [id, state, stage, progress, queue_position, attempts, cancel_requested, created_at,
-                 started_at, finished_at, params, stage_seconds, error, artifacts, live, links]
+      required: [id, kind, state, stage, progress, queue_position, attempts, cancel_requested,
+                 created_at, started_at, finished_at, params, stage_seconds, error, artifacts, live,
+                 links]
       properties:
         id: {type: string, pattern: '^[0-9a-f]{32}$'}
+        kind:
+          type: string
+          enum: [stylize, animation]
+          description: '`stylize` (POST /v1/jobs) or `animation` (POST /v1/jobs/{id}/animations).'
+        parent: {type: string, pattern: '^[0-9a-f]{32}$', description: 'Only for an animation: the id of the stylization it animates.'}
         state: {$ref: '#/components/schemas/JobState'}
         stage: {type: string, description: 'Current or last stage, e.g. geometry, texture; empty before the first.'}
         progress: {type: number, minimum: 0, maximum: 1}
@@ -519,9 +618,20 @@ components:
     Limits:
       type: object
       additionalProperties: false
-      required: [api_key_required, upload, params]
+      required: [api_key_required, upload, video, params]
       properties:
         api_key_required: {type: boolean}
+        video:
+          type: object
+          additionalProperties: false
+          description: What a driving video may be (--max-video-bytes, --max-video-seconds, --max-video-frames, --max-video-pixels).
+          required: [max_bytes, max_seconds, max_frames, max_pixels, media_types]
+          properties:
+            max_bytes: {type: integer, description: Largest file (413 video_too_large).}
+            max_seconds: {type: number, description: Longest duration (413 video_too_large).}
+            max_frames: {type: integer, description: Most frames (413 video_too_large).}
+            max_pixels: {type: integer, description: Largest width x height of a frame (413 video_too_large).}
+            media_types: {type: array, items: {type: string}}
         upload:
           type: object
           additionalProperties: false
@@ -579,15 +689,17 @@ components:
     ErrorCode:
       type: string
       description: |
-        Stable codes. HTTP statuses: invalid_argument, invalid_image, no_face, face_too_small
-        422; image_too_large, payload_too_large 413; unsupported_media_type 415;
-        unauthenticated 401; not_found 404; queue_full 429; unavailable, asset_missing 503;
+        Stable codes. HTTP statuses: invalid_argument, invalid_image, invalid_video, no_face,
+        face_too_small 422; image_too_large, video_too_large, payload_too_large 413;
+        unsupported_media_type 415; unauthenticated 401; not_found 404; conflict 409 (the job
+        is not in a state that allows the request); queue_full 429; unavailable, asset_missing 503;
         internal 500; bad_request 400 (a request line, header or multipart body that cannot be
         parsed; other statuses httplib answers by itself keep their own). canceled and
         interrupted appear only in a job's error.
       enum: [invalid_argument, invalid_image, image_too_large, no_face, face_too_small,
              asset_missing, canceled, internal, not_found, unauthenticated, payload_too_large,
-             unsupported_media_type, queue_full, unavailable, interrupted, bad_request]
+             unsupported_media_type, queue_full, unavailable, interrupted, bad_request,
+             invalid_video, video_too_large, conflict]
     Problem:
       type: object
       description: RFC 9457 problem details.

@@ -68,13 +68,22 @@ function randomKey() {
   return Array.from(bytes, (b) => b.toString(16).padStart(2, '0')).join('');
 }
 
-export function submitJob(content, style, params) {
+// `driving` (a video file) is optional.
+export function submitJob(content, style, params, driving = null) {
   const form = new FormData();
   form.append('content', content, content.name || 'content');
   form.append('style', style, style.name || 'style');
   form.append('params', new Blob([JSON.stringify(params)], { type: 'application/json' }));
+  if (driving) form.append('driving', driving, driving.name || 'driving');
   // A retry of this very submission (a flaky network) gets the same job back, not a second one.
   return fetchJson('/v1/jobs', { method: 'POST', body: form, headers: { 'Idempotency-Key': randomKey() } });
+}
+
+// A new job that animates the finished job `id` again by the video `driving`.
+export function animateJob(id, driving) {
+  const form = new FormData();
+  form.append('driving', driving, driving.name || 'driving');
+  return fetchJson(`/v1/jobs/${id}/animations`, { method: 'POST', body: form, headers: { 'Idempotency-Key': randomKey() } });
 }
 
 // The file at `href` (an artifact or live picture) as a blob: URL; the caller revokes it.

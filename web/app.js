@@ -2,17 +2,20 @@
 // live pictures, the result in a 3D viewer, and the key's recent jobs.
 
 import {
-  ApiError, TERMINAL, blobUrl, deleteJob, fetchJson, followEvents, getJob, getLimits, listJobs, setApiKey,
-  submitJob,
+  ApiError, TERMINAL, animateJob, blobUrl, deleteJob, fetchJson, followEvents, getJob, getLimits, listJobs,
+  setApiKey, submitJob,
 } from './api.js';
-import { PART_NAMES, describeProblem, formatBytes, formatMegapixels } from './messages.js';
+import { PART_NAMES, describeProblem, formatBytes, formatMegapixels, formatSeconds } from './messages.js';
 
 const $ = (id) => document.getElementById(id);
 const PARTS = ['content', 'style'];
-const STAGES = { geometry: 'finding the faces and shaping the mesh', texture: 'painting the texture', export: 'writing the model and views' };
+const STAGES = {
+  tracking: 'following the face through the driving video', geometry: 'finding the faces and shaping the mesh',
+  texture: 'painting the texture', export: 'writing the model and views',
+};
 
 let limits = null;
-const picked = { content: null, style: null };  // {file, box} per image
+const picked = { content: null, style: null, driving: null };  // {file, box} per image; {file}
 let current = null;  // {id, abort, urls: Map name -> blob URL, samples}
 
 function problemText(error) {
@@ -48,6 +51,9 @@ function buildForm() {
   const u = limits.upload;
   $('limits-help').textContent = `JPEG, PNG or WebP, up to ${formatBytes(u.max_bytes)} and ` +
     `${formatMegapixels(u.max_pixels)}, at least ${u.min_side} pixels a side.`;
+  const v = limits.video;
+  $('driving-help').textContent += ` MP4, MOV or WebM, up to ${formatBytes(v.max_bytes)}, ` +
+    `${formatSeconds(v.max_seconds)} and ${v.max_frames} frames.`;
   if (limits.api_key_required) {
     $('key-row').hidden = false;
     $('api-key').value = sessionStorage.getItem('p3d-key') || '';
@@ -99,6 +105,63 @@ async function checkImage(part, file) {
     return `The ${name} is ${width} x ${height} pixels; it needs at least ${u.min_side} a side.`;
   }
   return '';
+}
+
+// The driving video's checks before upload: type and size from the file, duration and frame
+// size from the browser's reading of it. A file the browser cannot play (some MOV codecs) is
+// left to the server, which decodes what Chromium may not.
+function videoMetadata(file) {
+  return new Promise((resolve) => {
+    const video = document.createElement('video');
+    const url = URL.createObjectURL(file);
+    const done = (value) => {
+      URL.revokeObjectURL(url);
+      resolve(value);
+    };
+    video.preload = 'metadata';
+    video.muted = true;
+    video.addEventListener('loadedmetadata', () => done({ seconds: video.duration, width: video.videoWidth, height: video.videoHeight }), { once: true });
+    video.addEventListener('error', () => done(null), { once: true });
+    video.src = url;
+  });
+}
+
+async function checkVideo(file) {
+  const v = limits.video;
+  if (file.size > v.max_bytes) {
+    return `The driving video is ${formatBytes(file.size)}; the limit is ${formatBytes(v.max_bytes)}. ` +
+      'Cut it shorter or save it at a lower quality, then choose it again.';
+  }
+  const b = new Uint8Array(await file.slice(0, 12).arrayBuffer());
+  const box = String.fromCharCode(...b.slice(4, 8));
+  const matroska = b[0] === 0x1a && b[1] === 0x45 && b[2] === 0xdf && b[3] === 0xa3;
+  if (!matroska && !['ftyp', 'moov', 'mdat', 'wide', 'free', 'skip'].includes(box)) {
+    return `“${file.name}” is not an MP4, MOV or WebM video. Choose a video in one of those formats.`;
+  }
+  const meta = await videoMetadata(file);
+  if (meta && Number.isFinite(meta.seconds) && meta.seconds > v.max_seconds) {
+    return `The driving video lasts ${formatSeconds(meta.seconds)}; the limit is ` +
+      `${formatSeconds(v.max_seconds)}. Cut it shorter and choose it again.`;
+  }
+  if (meta && meta.width * meta.height > v.max_pixels) {
+    return `The driving video's frames have ${formatMegapixels(meta.width * meta.height)}; the limit ` +
+      `is ${formatMegapixels(v.max_pixels)}. Scale it down and choose it again.`;
+  }
+  return '';
+}
+
+async function pickVideo(input, errorId) {
+  const error = $(errorId);
+  error.textContent = '';
+  const file = input.files[0];
+  if (!file) return null;
+  const problem = await checkVideo(file);
+  if (problem) {
+    error.textContent = problem;
+    input.value = '';
+    return null;
+  }
+  return file;
 }
 
 async function pick(part, file) {
@@ -229,7 +292,7 @@ async function onSubmit(event) {
   const button = $('submit-button');
   button.disabled = true;
   try {
-    const job = await submitJob(picked.content.file, picked.style.file, formParams());
+    const job = await submitJob(picked.content.file, picked.style.file, formParams(), picked.driving);
     location.hash = `#/jobs/${job.id}`;  // opens it (onHashChange)
     refreshHistory();
   } catch (e) {
@@ -246,11 +309,6 @@ function closeCurrent() {
   current.abort.abort();
   for (const url of current.urls.values()) URL.revokeObjectURL(url);
   current = null;
-}
-
-function formatSeconds(s) {
-  if (s < 60) return `${Math.max(1, Math.round(s))} s`;
-  return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
 }
 
 // Time left from how fast progress moved over the last half minute of this page's samples.
@@ -316,7 +374,8 @@ function showLive(job) {
 
 function showJob(job) {
   if (!current || job.id !== current.id) return;
-  $('job-title').textContent = `Job ${job.id.slice(0, 8)}`;
+  $('job-title').textContent = job.kind === 'animation'
+    ? `Job ${job.id.slice(0, 8)}: animation of ${job.parent.slice(0, 8)}` : `Job ${job.id.slice(0, 8)}`;
   $('job-status').textContent = statusLine(job);
   $('job-progress').value = job.progress;
   $('cancel-button').hidden = TERMINAL.has(job.state) || job.cancel_requested;
@@ -396,14 +455,122 @@ function describeScores(scores) {
   return lines;
 }
 
+// The morph targets a viewer can set one at a time: every name after the motion's basis
+// (result.json or, for an animation job, animation.json: reenactment).
+function namedExpressions(reenactment) {
+  if (!reenactment?.morph_targets) return [];
+  return reenactment.morph_targets.slice(reenactment.basis_size || 0);
+}
+
+function showMotion(reenactment) {
+  const viewer = $('viewer');
+  const play = $('play-motion');
+  const box = $('expressions');
+  $('motion').hidden = !reenactment;
+  box.replaceChildren(box.querySelector('legend'));
+  viewer.pause();
+  viewer.removeAttribute('animation-name');
+  play.textContent = 'Play the motion';
+  play.setAttribute('aria-pressed', 'false');
+  if (!reenactment) return;
+  const names = namedExpressions(reenactment);
+  box.hidden = names.length === 0;
+  for (const name of names) {
+    const row = document.createElement('div');
+    row.className = 'row';
+    const id = `expression-${name}`;
+    const label = document.createElement('label');
+    label.htmlFor = id;
+    label.textContent = name.replace(/_/g, ' ');
+    const slider = document.createElement('input');
+    Object.assign(slider, { id, type: 'range', min: '0', max: '1', step: '0.05', value: '0' });
+    slider.dataset.expression = name;
+    const output = document.createElement('output');
+    output.htmlFor = id;
+    output.textContent = '0.00';
+    // An expression's animation runs its weight from 0 to 1 over 1 s: seeking sets it.
+    slider.addEventListener('input', () => {
+      for (const other of box.querySelectorAll('input[type="range"]')) {
+        if (other !== slider) other.value = '0';
+      }
+      for (const out of box.querySelectorAll('output')) out.textContent = Number(out.previousSibling.value).toFixed(2);
+      viewer.animationName = `expression:${name}`;
+      viewer.pause();
+      viewer.currentTime = Number(slider.value);
+      play.textContent = 'Play the motion';
+      play.setAttribute('aria-pressed', 'false');
+    });
+    row.append(label, slider, output);
+    box.append(row);
+  }
+}
+
+function toggleMotion() {
+  const viewer = $('viewer');
+  const play = $('play-motion');
+  if (viewer.paused || viewer.animationName !== 'reenactment') {
+    if (viewer.animationName !== 'reenactment') {
+      viewer.animationName = 'reenactment';
+      viewer.currentTime = 0;
+      for (const slider of $('expressions').querySelectorAll('input[type="range"]')) slider.value = '0';
+    }
+    viewer.play({ repetitions: Infinity });
+    play.textContent = 'Pause the motion';
+    play.setAttribute('aria-pressed', 'true');
+  } else {
+    viewer.pause();
+    play.textContent = 'Play the motion';
+    play.setAttribute('aria-pressed', 'false');
+  }
+}
+
+async function showClip(job) {
+  const video = $('reenactment-video');
+  const href = artifactHref(job, 'reenactment.webm');
+  $('reenactment').hidden = !href;
+  if (!href) {
+    video.removeAttribute('src');
+    return;
+  }
+  const url = await blobUrl(href);
+  if (!current || current.id !== job.id) {
+    URL.revokeObjectURL(url);
+    return;
+  }
+  current.urls.set('clip', url);
+  video.src = url;
+}
+
+async function onAnimate() {
+  const error = $('animate-error');
+  const file = await pickVideo($('animate-file'), 'animate-error');
+  if (!file) {
+    if (!error.textContent) error.textContent = 'Choose a driving video first.';
+    return;
+  }
+  const button = $('animate-button');
+  button.disabled = true;
+  try {
+    const job = await animateJob(current.id, file);
+    $('animate-file').value = '';
+    location.hash = `#/jobs/${job.id}`;  // opens the new job (onHashChange)
+    refreshHistory();
+  } catch (e) {
+    error.textContent = problemText(e);
+  } finally {
+    button.disabled = false;
+  }
+}
+
 async function showResult(job) {
   const watching = current;
   $('result').hidden = false;
   const viewer = $('viewer');
   const glb = artifactHref(job, 'model.glb');
+  const record = artifactHref(job, 'result.json') || artifactHref(job, 'animation.json');
   const [modelUrl, resultJson] = await Promise.all([
     glb ? blobUrl(glb) : null,
-    fetchJson(artifactHref(job, 'result.json')).catch(() => null),
+    record ? fetchJson(record).catch(() => null) : null,
   ]);
   if (current !== watching) {
     if (modelUrl) URL.revokeObjectURL(modelUrl);
@@ -413,6 +580,11 @@ async function showResult(job) {
     current.urls.set('model', modelUrl);
     viewer.src = modelUrl;
   }
+  showMotion(resultJson?.reenactment);
+  showClip(job).catch((e) => { $('job-error').textContent = problemText(e); });
+  // A stylization can be animated again; an animation is animated through its parent.
+  $('animate').hidden = job.kind === 'animation' || !artifactHref(job, 'rig.json');
+  $('animate-error').textContent = '';
   const scores = $('scores');
   scores.replaceChildren(...describeScores(resultJson?.scores).map((text) => {
     const p = document.createElement('p');
@@ -494,7 +666,8 @@ function historyRow(job) {
   link.setAttribute('aria-label', `Open job ${job.id.slice(0, 8)} of ${link.textContent}`);
   when.append(link);
   const state = document.createElement('td');
-  state.textContent = job.state + (job.error ? `: ${job.error.code.replace(/_/g, ' ')}` : '');
+  state.textContent = (job.kind === 'animation' ? 'animation ' : '') + job.state +
+    (job.error ? `: ${job.error.code.replace(/_/g, ' ')}` : '');
   const actions = document.createElement('td');
   const button = document.createElement('button');
   button.type = 'button';
@@ -577,6 +750,11 @@ async function main() {
   }
   buildForm();
   for (const part of PARTS) setUpPicker(part);
+  $('driving-file').addEventListener('change', async () => {
+    picked.driving = await pickVideo($('driving-file'), 'driving-error');
+  });
+  $('play-motion').addEventListener('click', toggleMotion);
+  $('animate-button').addEventListener('click', onAnimate);
   $('job-form').addEventListener('submit', onSubmit);
   $('cancel-button').addEventListener('click', cancelCurrent);
   $('reset-view').addEventListener('click', resetView);

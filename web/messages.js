@@ -11,7 +11,12 @@ export function formatMegapixels(pixels) {
   return `${(pixels / 1e6).toFixed(pixels % 1e6 ? 1 : 0)} megapixels`;
 }
 
-export const PART_NAMES = { content: 'content photo', style: 'style artwork' };
+export const PART_NAMES = { content: 'content photo', style: 'style artwork', driving: 'driving video' };
+
+export function formatSeconds(s) {
+  if (s < 60) return `${Math.max(1, Math.round(s))} s`;
+  return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
+}
 
 // A problem's detail, or a failed job's error message (GET /v1/jobs/{id}: error.message).
 function detailOf(problem) {
@@ -24,6 +29,7 @@ function partOf(problem) {
   const text = `${problem.field || ''} ${detailOf(problem)}`.toLowerCase();
   if (/^\s*content|content image|content photo/.test(text)) return 'content';
   if (/^\s*style|style image|style artwork/.test(text)) return 'style';
+  if (/^\s*driving|video/.test(text)) return 'driving';
   return '';
 }
 
@@ -33,8 +39,24 @@ export function describeProblem(problem, limits) {
   const part = partOf(problem);
   const image = part ? `The ${PART_NAMES[part]}` : 'An image';
   const upload = limits?.upload;
+  const video = limits?.video;
   switch (problem.code) {
+    case 'invalid_video':
+      return 'The driving video is not an MP4, MOV or WebM video the service can read (it may ' +
+        'be another kind of file, damaged or cut short). Choose another video.';
+    case 'video_too_large':
+      return 'The driving video is over the limits' + (video ? ` (${formatBytes(video.max_bytes)}, ` +
+        `${formatSeconds(video.max_seconds)}, ${video.max_frames} frames, ` +
+        `${formatMegapixels(video.max_pixels)} a frame)` : '') + '. Cut it shorter or scale it ' +
+        'down, then choose it again.';
+    case 'conflict':
+      return 'This job cannot be animated yet: only a job that has succeeded can. Wait until it ' +
+        'has finished, or stylize the images again if it failed.';
     case 'no_face':
+      if (part === 'driving') {
+        return 'No face was found in any frame of the driving video. Choose a clip where one ' +
+          'face looks towards the camera.';
+      }
       return `${image === 'An image' ? 'One of the images' : image} shows no face the service ` +
         'could find. Choose an image where one face looks towards the camera and is not ' +
         'hidden, or mark the face: drag a box around it on the thumbnail above, then stylize again.';

@@ -126,11 +126,20 @@ function greyPng(size) {
                         pngChunk("IEND", Buffer.alloc(0))]);
 }
 
-function jobForm(params, content = greyPng(64)) {
+function jobForm(params, content = greyPng(64), driving = undefined) {
   const form = new FormData();
   form.append("content", new Blob([content], { type: "image/png" }), "content.png");
   form.append("style", new Blob([greyPng(64)], { type: "image/png" }), "style.png");
   if (params !== undefined) form.append("params", new Blob([params], { type: "application/json" }));
+  if (driving !== undefined) form.append("driving", new Blob([driving], { type: "video/webm" }), "driving.webm");
+  return form;
+}
+
+// A tiny VP8 clip of the fuzz corpus, the driving video of the reenactment calls.
+const tinyWebm = fs.readFileSync(new URL("../fuzz/corpus/video/tiny.webm", import.meta.url));
+function drivingForm(video = tinyWebm) {
+  const form = new FormData();
+  form.append("driving", new Blob([video], { type: "video/webm" }), "driving.webm");
   return form;
 }
 
@@ -161,8 +170,27 @@ try {
   const glb = await call("artifact", "GET", `/v1/jobs/${id}/artifacts/model.glb`);
   await call("artifact 304", "GET", `/v1/jobs/${id}/artifacts/model.glb`, { headers: { "If-None-Match": glb.headers.get("etag") } });
   await call("view", "GET", `/v1/jobs/${id}/artifacts/views/0.png`);
-  await call("missing artifact", "GET", `/v1/jobs/${id}/artifacts/texture.png`);
-  await call("failed job", "GET", `/v1/jobs/${(await call("fail", "POST", "/v1/jobs", { body: jobForm('{"seed": 13}') })).body.id}`);
+  await call("missing artifact", "GET", `/v1/jobs/${id}/artifacts/landmarks.json`);
+  const driven = await call("create with driving", "POST", "/v1/jobs", { body: jobForm('{"seed": 4}', greyPng(64), tinyWebm) });
+  if (driven.status !== 202 || driven.body?.kind !== "stylize") fail("create with driving: expected 202 of a stylization, got " + driven.status);
+  if ((await waitFinished(driven.body.id))?.state !== "succeeded") fail("the job with a driving video did not succeed");
+  await call("reenactment clip", "GET", `/v1/jobs/${driven.body.id}/artifacts/reenactment.webm`);
+  const animated = await call("animate", "POST", `/v1/jobs/${driven.body.id}/animations`, { body: drivingForm(), headers: { "Idempotency-Key": "anim-1" } });
+  if (animated.status !== 202 || animated.body?.kind !== "animation" || animated.body?.parent !== driven.body.id) {
+    fail("animate: expected 202 with kind animation and the parent, got " + animated.status + " " + JSON.stringify(animated.body));
+  }
+  if ((await waitFinished(animated.body.id))?.state !== "succeeded") fail("the animation did not succeed");
+  await call("get animation", "GET", `/v1/jobs/${animated.body.id}`);
+  await call("animation record", "GET", `/v1/jobs/${animated.body.id}/artifacts/animation.json`);
+  await call("animate unknown", "POST", "/v1/jobs/0123456789abcdef0123456789abcdef/animations", { body: drivingForm() });
+  await call("animate an animation", "POST", `/v1/jobs/${animated.body.id}/animations`, { body: drivingForm() });
+  await call("animate not a video", "POST", `/v1/jobs/${driven.body.id}/animations`, { body: drivingForm(Buffer.from("not a video")) });
+  await call("driving not a video", "POST", "/v1/jobs", { body: jobForm(undefined, greyPng(64), Buffer.from("not a video")) });
+  const failedId = (await call("fail", "POST", "/v1/jobs", { body: jobForm('{"seed": 13}') })).body.id;
+  await waitFinished(failedId);
+  await call("failed job", "GET", `/v1/jobs/${failedId}`);
+  const conflict = await call("animate a failed job", "POST", `/v1/jobs/${failedId}/animations`, { body: drivingForm() });
+  if (conflict.status !== 409) fail("animate a failed job: expected 409, got " + conflict.status);
   await call("list", "GET", "/v1/jobs?limit=1");
   await call("list by state", "GET", "/v1/jobs?state=succeeded");
   await call("list bad limit", "GET", "/v1/jobs?limit=1000");

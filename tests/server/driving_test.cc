@@ -50,7 +50,9 @@ void expect_problem(const httplib::Result& res, int status, const std::string& c
   EXPECT_EQ(res->get_header_value("Content-Type"), "application/problem+json");
   const json body = body_of(res);
   EXPECT_EQ(body.value("code", ""), code) << res->body;
-  if (!field.empty()) EXPECT_EQ(body.value("field", ""), field) << res->body;
+  if (!field.empty()) {
+    EXPECT_EQ(body.value("field", ""), field) << res->body;
+  }
 }
 
 class DrivingTest : public ::testing::TestWithParam<std::string> {
@@ -181,9 +183,9 @@ TEST_P(DrivingTest, AnAnimationStartsFromItsParentsRigAndTexture) {
 TEST_P(DrivingTest, OnlyASucceededStylizationCanBeAnimated) {
   start([](ServerConfig& c) { c.queue_size = 1; });
   const std::string video = corpus_video("tiny.webm");
-  expect_problem(client_->Post(animations("0123456789abcdef0123456789abcdef").c_str(),
-                               driving_only(video)),
-                 404, "not_found");
+  expect_problem(
+      client_->Post(animations("0123456789abcdef0123456789abcdef").c_str(), driving_only(video)),
+      404, "not_found");
   const std::string failed = body_of(client_->Post("/v1/jobs", job_form(R"({"seed": 13})")))["id"];
   ASSERT_EQ(wait_finished(*client_, failed)["state"], "failed");
   expect_problem(client_->Post(animations(failed).c_str(), driving_only(video)), 409, "conflict");
@@ -192,11 +194,10 @@ TEST_P(DrivingTest, OnlyASucceededStylizationCanBeAnimated) {
                  "invalid_argument", "driving");
   expect_problem(client_->Post(animations(parent).c_str(), "{}", "application/json"), 415,
                  "unsupported_media_type");
-  expect_problem(
-      client_->Post(animations(parent).c_str(), with_driving(job_form(), video)), 422,
-      "invalid_argument", "content");
-  expect_problem(client_->Post(animations(parent).c_str(), driving_only("not a video at all")),
-                 422, "invalid_video", "driving");
+  expect_problem(client_->Post(animations(parent).c_str(), with_driving(job_form(), video)), 422,
+                 "invalid_argument", "content");
+  expect_problem(client_->Post(animations(parent).c_str(), driving_only("not a video at all")), 422,
+                 "invalid_video", "driving");
   const std::string animation =
       body_of(client_->Post(animations(parent).c_str(), driving_only(video)))["id"];
   ASSERT_EQ(wait_finished(*client_, animation)["state"], "succeeded");

@@ -80,8 +80,8 @@ inline JobOutcome fake_job(const JobInput& input, const ProgressFn& progress,
              "{\"rig of seed\": " + std::to_string(input.params.seed) + "}");
   write_text(input.output_dir / "texture.png", fake_texture(input.params.seed));
   JobOutcome outcome;
-  outcome.artifacts = {"model.glb", "result.json", "views/0.png", "secret.txt",
-                       "rig.json",  "texture.png"};
+  outcome.artifacts = {"model.glb",  "result.json", "views/0.png",
+                       "secret.txt", "rig.json",    "texture.png"};
   if (!input.driving_video.empty()) {
     write_text(input.output_dir / "reenactment.webm", read_text(input.driving_video));
     const VideoLimits& limits = input.driving_limits;

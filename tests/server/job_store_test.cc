@@ -154,6 +154,32 @@ void exercise_webhook_outbox(JobStore& a, JobStore& b) {
   EXPECT_EQ(a.expire(unix_ms_now() + 1000).size(), 2u);
 }
 
+// An animation's record and its three input files, as both stores keep them.
+void exercise_animation_record(JobStore& a, JobStore& b) {
+  JobRecord job = new_job("job-anim");
+  job.kind = kAnimationJob;
+  job.parent = "job-parent";
+  job.content_file = "rig.json";
+  job.style_file = "texture.png";
+  job.driving_file = "driving.webm";
+  const std::string video = random_bytes((1 << 20) + 5, 3);  // two chunks in PostgreSQL
+  ASSERT_EQ(
+      a.insert(job,
+               {{"rig.json", "{\"rig\": 1}"}, {"texture.png", "texels"}, {"driving.webm", video}},
+               8),
+      InsertOutcome::kInserted);
+  const auto claimed = b.claim("worker", 60000);
+  ASSERT_TRUE(claimed);
+  EXPECT_EQ(claimed->kind, "animation");
+  EXPECT_EQ(claimed->parent, "job-parent");
+  EXPECT_EQ(claimed->driving_file, "driving.webm");
+  const WorkPaths paths = b.prepare_work(*claimed);
+  EXPECT_EQ(testing::read_text(paths.content), "{\"rig\": 1}");
+  EXPECT_EQ(testing::read_text(paths.style), "texels");
+  EXPECT_EQ(testing::read_text(paths.driving), video);
+  EXPECT_EQ(job_to_json(job_view(*a.get("job-anim")))["parent"], "job-parent");
+}
+
 class PostgresStoreTest : public ::testing::Test {
  protected:
   std::unique_ptr<PostgresJobStore> open(int connections = 4) {
@@ -538,6 +564,61 @@ TEST_F(PostgresStoreTest, WorkerAutoscalingQueryKeepsAWorkerForEveryQueuedAndRun
 
 // A database written by the first release (no migrations table, no lease columns) is upgraded
 // in place and its jobs read back.
+TEST_F(PostgresStoreTest, AnimationRecordsAndTheirFilesTravelBetweenStores) {
+  auto a = open();
+  auto b = open();
+  exercise_animation_record(*a, *b);
+}
+
+TEST_F(PostgresStoreTest, UpgradesADatabaseOfTheWebhookRelease) {
+  {
+    // The schema of the release before driving videos (steps 1 and 2), with one job.
+    pqxx::connection c(url_);
+    pqxx::work tx(c);
+    tx.exec(
+        "CREATE TABLE schema_migrations (version INTEGER PRIMARY KEY,"
+        " applied_at TIMESTAMPTZ NOT NULL DEFAULT now());"
+        "INSERT INTO schema_migrations (version) VALUES (1), (2);"
+        "CREATE TABLE jobs (seq BIGSERIAL PRIMARY KEY, id TEXT NOT NULL UNIQUE,"
+        " owner TEXT NOT NULL, idempotency_key TEXT, state TEXT NOT NULL,"
+        " stage TEXT NOT NULL DEFAULT '', progress DOUBLE PRECISION NOT NULL DEFAULT 0,"
+        " live TEXT NOT NULL DEFAULT 'null', version BIGINT NOT NULL DEFAULT 1,"
+        " cancel_requested BOOLEAN NOT NULL DEFAULT false, worker TEXT NOT NULL DEFAULT '',"
+        " lease_until TIMESTAMPTZ, params TEXT NOT NULL, content_file TEXT NOT NULL,"
+        " style_file TEXT NOT NULL, attempts INTEGER NOT NULL DEFAULT 0, error_code TEXT,"
+        " error_message TEXT, stage_seconds TEXT NOT NULL DEFAULT '{}',"
+        " artifacts TEXT NOT NULL DEFAULT '[]', created_ms BIGINT NOT NULL,"
+        " started_ms BIGINT NOT NULL DEFAULT 0, finished_ms BIGINT NOT NULL DEFAULT 0);"
+        "CREATE TABLE job_files (job_id TEXT NOT NULL REFERENCES jobs(id) ON DELETE CASCADE,"
+        " kind TEXT NOT NULL, name TEXT NOT NULL, chunk INTEGER NOT NULL, data BYTEA NOT NULL,"
+        " PRIMARY KEY (job_id, kind, name, chunk));"
+        "CREATE TABLE webhook_deliveries (seq BIGSERIAL PRIMARY KEY, id TEXT NOT NULL UNIQUE,"
+        " job_id TEXT NOT NULL, event TEXT NOT NULL, url TEXT NOT NULL, body TEXT NOT NULL,"
+        " state TEXT NOT NULL DEFAULT 'pending', attempts INTEGER NOT NULL DEFAULT 0,"
+        " due_at TIMESTAMPTZ NOT NULL DEFAULT clock_timestamp(),"
+        " holder TEXT NOT NULL DEFAULT '', lease_until TIMESTAMPTZ,"
+        " last_error TEXT NOT NULL DEFAULT '', created_ms BIGINT NOT NULL,"
+        " settled_ms BIGINT NOT NULL DEFAULT 0);"
+        "INSERT INTO jobs (id, owner, state, params, content_file, style_file, created_ms)"
+        " VALUES ('old', '', 'queued', '{}', 'c.png', 's.png', 5);"
+        "INSERT INTO job_files VALUES ('old', 'input', 'c.png', 0, 'c'),"
+        " ('old', 'input', 's.png', 0, 's');");
+    tx.commit();
+  }
+  auto store = open();
+  EXPECT_EQ(store->schema_version(), 3);
+  const auto job = store->get("old");
+  ASSERT_TRUE(job);
+  EXPECT_EQ(job->kind, "stylize");
+  EXPECT_EQ(job->parent, "");
+  EXPECT_EQ(job->driving_file, "");
+  const auto claimed = store->claim("me", 60000);
+  ASSERT_TRUE(claimed);
+  const WorkPaths paths = store->prepare_work(*claimed);
+  EXPECT_EQ(testing::read_text(paths.content), "c");
+  EXPECT_EQ(paths.driving, fs::path());
+}
+
 TEST_F(PostgresStoreTest, WebhookOutboxAcrossReplicas) {
   auto a = open(), b = open();
   exercise_webhook_outbox(*a, *b);
@@ -594,6 +675,12 @@ TEST(SqliteStoreTest, ARestartFreesClaimedDeliveries) {
   EXPECT_EQ(freed[0].attempts, 2);
 }
 
+TEST(SqliteStoreTest, AnimationRecordsAndTheirFiles) {
+  TempDir dir;
+  SqliteJobStore store(dir.path);
+  exercise_animation_record(store, store);
+}
+
 TEST(SqliteStoreTest, UpgradesADatabaseOfTheFirstRelease) {
   TempDir dir;
   sqlite3* db = nullptr;
@@ -614,12 +701,17 @@ TEST(SqliteStoreTest, UpgradesADatabaseOfTheFirstRelease) {
   sqlite3_close(db);
   fs::create_directories(dir.path / "jobs" / "old" / "input");  // its files survive the upgrade
   SqliteJobStore store(dir.path);
-  EXPECT_EQ(store.schema_version(), 3);
+  EXPECT_EQ(store.schema_version(), 4);
   const auto job = store.get("old");
   ASSERT_TRUE(job);
   EXPECT_EQ(job->state, JobState::kQueued);
   EXPECT_EQ(job->version, 1);
   EXPECT_EQ(job->created_ms, 5);
+  // An old job is a stylization without a driving video.
+  EXPECT_EQ(job->kind, "stylize");
+  EXPECT_EQ(job->parent, "");
+  EXPECT_EQ(job->driving_file, "");
+  EXPECT_EQ(store.prepare_work(*job).driving, fs::path());
   const auto claimed = store.claim("me", 1000);
   ASSERT_TRUE(claimed);
   EXPECT_EQ(claimed->id, "old");
