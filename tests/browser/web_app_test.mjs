@@ -5,13 +5,17 @@
 // texture preview appear, the viewer fires its load event with the .glb, every download answers
 // 200; a running job is canceled from the page; a non-image file and a photo without a face
 // each show their sentence; the history lists, opens and deletes jobs; no console error, no
-// request leaves the origin, and axe-core finds no serious or critical violation.
+// request leaves the origin, and axe-core finds no serious or critical violation. With the
+// research data (../shared/data/videos), a job with a few frames of a talking-head video as its
+// driving video: the clip plays, the viewer plays the "reenactment" animation and an
+// expression slider seeks its animation; "Animate with another video" opens an animation job.
 // Screenshots of each step go to SCREENSHOT_DIR (printed).
 //
 // Usage: node web_app_test.mjs PORTRAIT3D_EXE PHOTOS_DIR SCREENSHOT_DIR
 
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
+import { execFileSync } from 'node:child_process';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
@@ -263,9 +267,79 @@ async function cases(page, server, consoleErrors, foreign) {
     await page.waitForFunction(() => document.querySelectorAll('#history-table tbody tr[data-id]').length === 2);
     await axeCheck(page, 'the history');
 
+    await reenactmentCase(page, server);
+
     assert.deepEqual(consoleErrors, [], 'console errors');
     assert.deepEqual(foreign, [], 'requests that left the origin');
     console.log(`[${elapsed()}] no console errors, no request left ${server.origin}`);
+}
+
+// A few frames of a shared talking-head clip as a WebM, cut by ffmpeg when both are here.
+const SHARED_VIDEO = join(import.meta.dirname ?? '.', '../../../shared/data/videos/talking_woman_dagan.mp4');
+function shortClip() {
+  if (!existsSync(SHARED_VIDEO)) return null;
+  const out = join(mkdtempSync(join(tmpdir(), 'p3d-clip-')), 'driving.webm');
+  try {
+    execFileSync('ffmpeg', ['-loglevel', 'error', '-i', SHARED_VIDEO, '-frames:v', '6', '-vf', 'scale=-2:240',
+      '-an', '-c:v', 'libvpx', '-b:v', '400k', out]);
+  } catch {
+    return null;
+  }
+  return out;
+}
+
+async function reenactmentCase(page, server) {
+  const clip = shortClip();
+  if (!clip) {
+    console.log(`[${elapsed()}] reenactment case skipped: no ${SHARED_VIDEO} (or no ffmpeg)`);
+    return;
+  }
+  await page.goto(`${server.origin}/${SMALL}`);
+  await page.waitForSelector('body[data-ready="true"]');
+  await page.setInputFiles('#content-file', join(photos, 'grace_hopper.jpg'));
+  await page.setInputFiles('#style-file', join(photos, 'astronaut.png'));
+  await page.setInputFiles('#driving-file', clip);
+  await page.waitForSelector('#style-thumb:not([hidden])');
+  await page.selectOption('#preset', 'fast');
+  await page.click('#submit-button');
+  await page.waitForSelector('#reenactment-video[src^="blob:"]', { timeout: 120000 });
+  // The clip plays in Chromium.
+  const played = await page.evaluate(async () => {
+    const video = document.getElementById('reenactment-video');
+    await video.play();
+    await new Promise((resolve) => setTimeout(resolve, 300));
+    return { time: video.currentTime, width: video.videoWidth, error: video.error?.code ?? null };
+  });
+  assert.equal(played.error, null);
+  assert.ok(played.width > 0 && played.time > 0, `the clip played: ${JSON.stringify(played)}`);
+  // The animated model: its animations are listed and the motion plays.
+  await page.waitForFunction(() => document.getElementById('viewer').availableAnimations?.includes('reenactment'), null, { timeout: 30000 });
+  await page.click('#play-motion');
+  await page.waitForFunction(() => {
+    const viewer = document.getElementById('viewer');
+    return viewer.animationName === 'reenactment' && !viewer.paused && viewer.currentTime > 0;
+  }, null, { timeout: 10000 });
+  assert.equal(await page.getAttribute('#play-motion', 'aria-pressed'), 'true');
+  await shot(page, 'reenactment-playing');
+  // An expression slider: its animation, paused at the slider's value.
+  const slider = page.locator('#expressions input[type="range"]').first();
+  const name = await slider.getAttribute('data-expression');
+  await slider.fill('0.5');
+  const seeked = await page.evaluate(() => {
+    const viewer = document.getElementById('viewer');
+    return { name: viewer.animationName, paused: viewer.paused, time: viewer.currentTime };
+  });
+  assert.deepEqual(seeked, { name: `expression:${name}`, paused: true, time: 0.5 });
+  await shot(page, 'expression');
+  await axeCheck(page, 'the animated result');
+  // Animate with another video: a new job of kind animation, opened by the page.
+  const parentHash = await page.evaluate(() => location.hash);
+  await page.setInputFiles('#animate-file', clip);
+  await page.click('#animate-button');
+  await page.waitForFunction((hash) => location.hash.length === 39 && location.hash !== hash, parentHash);
+  await page.waitForFunction(() => /animation of/.test(document.getElementById('job-title').textContent));
+  await page.waitForSelector('#reenactment-video[src^="blob:"]', { timeout: 60000 });
+  console.log(`[${elapsed()}] reenactment: the clip and the motion played, an animation job finished`);
 }
 
 main().catch((e) => {

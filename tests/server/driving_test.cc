@@ -190,8 +190,8 @@ TEST_P(DrivingTest, OnlyASucceededStylizationCanBeAnimated) {
   ASSERT_EQ(wait_finished(*client_, failed)["state"], "failed");
   expect_problem(client_->Post(animations(failed).c_str(), driving_only(video)), 409, "conflict");
   const std::string parent = stylize(2);
-  expect_problem(client_->Post(animations(parent).c_str(), httplib::MultipartFormDataItems{}), 422,
-                 "invalid_argument", "driving");
+  expect_problem(client_->Post(animations(parent).c_str(), driving_only("")), 422, "invalid_video",
+                 "driving");
   expect_problem(client_->Post(animations(parent).c_str(), "{}", "application/json"), 415,
                  "unsupported_media_type");
   expect_problem(client_->Post(animations(parent).c_str(), with_driving(job_form(), video)), 422,

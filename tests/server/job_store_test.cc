@@ -194,9 +194,9 @@ TEST_F(PostgresStoreTest, SchemaIsCreatedOnceWhenProcessesStartTogether) {
   std::vector<std::thread> threads;
   for (auto& store : stores) threads.emplace_back([&] { store = open(); });
   for (auto& t : threads) t.join();
-  for (auto& store : stores) EXPECT_EQ(store->schema_version(), 2);
+  for (auto& store : stores) EXPECT_EQ(store->schema_version(), 3);
   stores.clear();
-  EXPECT_EQ(open()->schema_version(), 2);  // reopened: nothing applied twice
+  EXPECT_EQ(open()->schema_version(), 3);  // reopened: nothing applied twice
 }
 
 // Opened on demand under load, each new connection stalled the requests queued behind it.
