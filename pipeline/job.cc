@@ -93,16 +93,17 @@ Driving read_driving(const std::filesystem::path& path, const VideoLimits& limit
 }
 
 // The rig animated by a driving video: its morph targets and animations for model.glb, the
-// clip written as reenactment.webm, and the record for result.json.
-json animate(const reenactment::Rig& rig, const cv::Mat& texture, const Driving& driving,
+// clip written as reenactment.webm, and the record for result.json. `animated_texture` is the
+// one an animated model is drawn with (reenactment::with_dark_mouth).
+json animate(const reenactment::Rig& rig, const cv::Mat& animated_texture, const Driving& driving,
              ArtifactWriter& writer, exporter::GlbOptions& glb) {
   const reenactment::Motion motion = reenactment::build_motion(rig, driving.track);
   glb.targets = motion.targets;
   glb.animations = reenactment::motion_animations(motion);
   // The encoder writes a file: a scratch name beside the artifacts, then published whole.
   const std::filesystem::path scratch = writer.scratch_path("reenactment.webm");
-  const int width = reenactment::write_reenactment_clip(rig, texture, motion, driving.video,
-                                                        scratch, kClipHeight);
+  const int width = reenactment::write_reenactment_clip(rig, animated_texture, motion,
+                                                        driving.video, scratch, kClipHeight);
   writer.publish_file(scratch, "reenactment.webm");
   json record = motion.summary();
   record["fps"] = driving.video.fps;
@@ -110,7 +111,7 @@ json animate(const reenactment::Rig& rig, const cv::Mat& texture, const Driving&
   record["frames_without_face"] =
       driving.track.frames - static_cast<int>(driving.track.tracked.size());
   record["redetections"] = driving.track.redetections;
-  record["neutral_frame"] = driving.track.tracked.front().index;
+  record["neutral_frame"] = motion.frames[motion.neutral];
   record["clip"] = {{"file", "reenactment.webm"},
                     {"codec", "vp8"},
                     {"width", width},
@@ -256,12 +257,13 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   writer.json_file("rig.json", reenactment::rig_to_json(rig));
   exporter::GlbOptions glb;
   json reenactment_record;
+  const cv::Mat model_texture = driving ? reenactment::with_dark_mouth(tex.texture) : tex.texture;
   if (driving) {
     const auto t0 = std::chrono::steady_clock::now();
-    reenactment_record = animate(rig, tex.texture, *driving, writer, glb);
+    reenactment_record = animate(rig, model_texture, *driving, writer, glb);
     outcome.stage_seconds["animation"] = seconds_since(t0);
   }
-  writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, tex.texture, glb));
+  writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, model_texture, glb));
   writer.png("texture.png", tex.texture);
   json views = json::array();
   if (extras.write_views) {
@@ -344,8 +346,9 @@ JobOutcome run_animation(const JobInput& input, const ProgressFn& progress,
   start = std::chrono::steady_clock::now();
   report("export", 0, 1, 0.8);
   exporter::GlbOptions glb;
-  const json record = animate(rig, texture, driving, writer, glb);
-  writer.bytes("model.glb", exporter::glb_bytes(rig.mesh, texture, glb));
+  const cv::Mat model_texture = reenactment::with_dark_mouth(texture);
+  const json record = animate(rig, model_texture, driving, writer, glb);
+  writer.bytes("model.glb", exporter::glb_bytes(rig.mesh, model_texture, glb));
   outcome.stage_seconds["animation"] = seconds_since(start);
   writer.json_file("animation.json", {{"reenactment", record},
                                       {"stage_seconds", outcome.stage_seconds},

@@ -211,7 +211,9 @@ FaceTopology load_face_topology() {
     topology.uv(i, 0) = uv[i].at(0).get<double>();
     topology.uv(i, 1) = uv[i].at(1).get<double>();
   }
+  const Eigen::Index asset_faces = topology.faces.rows();
   topology.faces = close_inner_holes(topology.faces, topology.uv);
+  topology.mouth_fill = topology.faces.bottomRows(topology.faces.rows() - asset_faces);
   for (int i = 0; i < kLandmarks; ++i) {
     topology.vtx68[i] = vtx[i].get<int>();
     if (topology.vtx68[i] < 0 || topology.vtx68[i] >= kFaceMeshPoints) {

@@ -20,6 +20,7 @@ struct FaceTopology {
   // of the mouth opening, so the face's outline is the only boundary.
   render::Faces faces;
   render::TexCoords uv;               // kFaceMeshPoints x 2
+  render::Faces mouth_fill;           // the faces that fill the mouth opening (the last ones)
   std::array<int, kLandmarks> vtx68;  // mesh vertex of each iBUG landmark
 };
 

@@ -157,15 +157,43 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     shapes[t] = sum / n;
     motion.rotations.push_back(Eigen::Quaterniond(Eigen::Vector4d(q_sum / n)).normalized());
   }
+  // The neutral frame: the mouth most closed among the frames whose eyes are open at least as
+  // much as the median's. The first frame is no neutral face in general (the man of one shared
+  // clip starts mid-word, and every later frame then moved his closed-mouth result less).
+  const auto shape_of = [&](int t) {
+    face::Mesh468 m(kPoints);
+    for (int i = 0; i < kPoints; ++i)
+      m[i] = {shapes[t](3 * i), shapes[t](3 * i + 1), shapes[t](3 * i + 2)};
+    return m;
+  };
+  int widest = 0, closest = 0;
+  std::vector<double> mouth(t_count), eyes(t_count);
+  for (int t = 0; t < t_count; ++t) {
+    const face::Mesh468 m = shape_of(t);
+    mouth[t] = mouth_opening(m);
+    eyes[t] = eye_opening(m);
+    if (mouth[t] > mouth[widest]) widest = t;
+    if (eyes[t] < eyes[closest]) closest = t;
+  }
+  std::vector<double> sorted_eyes = eyes;
+  std::nth_element(sorted_eyes.begin(), sorted_eyes.begin() + t_count / 2, sorted_eyes.end());
+  const double median_eyes = sorted_eyes[t_count / 2];
+  int neutral = -1;
+  for (int t = 0; t < t_count; ++t) {
+    if (eyes[t] >= median_eyes && (neutral < 0 || mouth[t] < mouth[neutral])) neutral = t;
+  }
+  motion.neutral = neutral;
   // Yaw and roll as the video shows them, pitch from the neutral frame's: the stylized head keeps
   // the photo's pitch (geometry::refine_head_pose), and the face mesh's pitch of a level head
   // is offset by 10 to 20 degrees.
-  double neutral_pitch = 0;
+  face::HeadPose neutral_pose;
+  neutral_pose.rotation = motion.rotations[neutral].toRotationMatrix();
+  face::set_angles(neutral_pose);
   for (int t = 0; t < t_count; ++t) {
     face::HeadPose p;
     p.rotation = motion.rotations[t].toRotationMatrix();
     face::set_angles(p);
-    if (t == 0) neutral_pitch = p.pitch_deg;
+    const double neutral_pitch = neutral_pose.pitch_deg;
     motion.rotations[t] =
         Eigen::Quaterniond(face::head_rotation(p.yaw_deg, p.pitch_deg - neutral_pitch, p.roll_deg));
   }
@@ -173,10 +201,10 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     motion.frames.push_back(frames[t].index);
     motion.times.push_back(frames[t].index / track.fps);
   }
-  // Displacements from the neutral (first) frame, in the stylized head's pixels.
+  // Displacements from the neutral frame, in the stylized head's pixels.
   Eigen::MatrixXd d(t_count, 3 * kPoints);
   for (int t = 0; t < t_count; ++t) {
-    d.row(t) = ((shapes[t] - shapes[0]) * rig.pixels_per_cm).transpose();
+    d.row(t) = ((shapes[t] - shapes[neutral]) * rig.pixels_per_cm).transpose();
   }
   // Uncentred PCA, so that weight 0 is the neutral face: D = U S V^T, frame t's weights U S.
   const Eigen::BDCSVD<Eigen::MatrixXd> svd(d, Eigen::ComputeThinU | Eigen::ComputeThinV);
@@ -210,25 +238,10 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
 
   // Named expressions: the displacement of the frame where the mouth is widest open, and of the
   // one where the eyes are most closed, where the video shows one clearly.
-  const auto shape_of = [&](int t) {
-    face::Mesh468 m(kPoints);
-    for (int i = 0; i < kPoints; ++i)
-      m[i] = {shapes[t](3 * i), shapes[t](3 * i + 1), shapes[t](3 * i + 2)};
-    return m;
-  };
-  int widest = 0, closest = 0;
-  std::vector<double> mouth(t_count), eyes(t_count);
-  for (int t = 0; t < t_count; ++t) {
-    const face::Mesh468 m = shape_of(t);
-    mouth[t] = mouth_opening(m);
-    eyes[t] = eye_opening(m);
-    if (mouth[t] > mouth[widest]) widest = t;
-    if (eyes[t] < eyes[closest]) closest = t;
-  }
-  if (mouth[widest] - mouth[0] > 0.05) {
+  if (mouth[widest] - mouth[neutral] > 0.05) {
     motion.targets.push_back({"mouth_open", to_dense(d.row(widest).transpose(), s, stretch)});
   }
-  if (eyes[0] - eyes[closest] > 0.03) {
+  if (eyes[neutral] - eyes[closest] > 0.03) {
     motion.targets.push_back({"eyes_closed", to_dense(d.row(closest).transpose(), s, stretch)});
   }
   for (int t = 0; t < t_count; ++t) {

@@ -1,6 +1,6 @@
 #pragma once
 // A driving track turned into motion of a stylized head (the paper's Section 6.1): each frame's
-// displacement from the neutral frame (the first tracked one), with the head pose taken out,
+// displacement from the neutral frame (mouth closed, eyes open), with the head pose taken out,
 // carried to the stylized head's size and onto its dense vertices, scaled by how much the
 // stylization stretched the face there, then compressed into a few morph targets (PCA) with
 // weights per frame; the head's rotation per frame rides beside them. Two named expressions
@@ -42,8 +42,9 @@ struct Motion {
   // The basis (motion_1 ... motion_K), then the named expressions.
   std::vector<exporter::MorphTarget> targets;
   int basis_size = 0;
-  std::vector<double> times;                  // seconds, one per tracked frame
-  std::vector<int> frames;                    // video frame of each
+  int neutral = 0;            // the tracked frame the displacements start from (weights 0)
+  std::vector<double> times;  // seconds, one per tracked frame
+  std::vector<int> frames;    // video frame of each
   std::vector<std::vector<double>> weights;   // per tracked frame, one per target
   std::vector<Eigen::Quaterniond> rotations;  // per tracked frame: the head's turn (image frame)
   std::vector<double> residual_curve;         // share of the motion left after 0, 1, ... components

@@ -1,15 +1,33 @@
 #include "pipeline/reenactment/reenactment_clip.h"
 
 #include <algorithm>
+#include <cmath>
+#include <vector>
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "pipeline/geometry/face_topology.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
 #include "proto/error.h"
 
 namespace p3d::reenactment {
+
+cv::Mat with_dark_mouth(const cv::Mat& texture) {
+  static const geometry::FaceTopology topology = geometry::load_face_topology();
+  cv::Mat out = texture.clone();
+  for (Eigen::Index f = 0; f < topology.mouth_fill.rows(); ++f) {
+    std::vector<cv::Point> polygon;
+    for (int k = 0; k < 3; ++k) {
+      const int v = topology.mouth_fill(f, k);
+      polygon.emplace_back(static_cast<int>(std::lround(topology.uv(v, 0) * texture.cols)),
+                           static_cast<int>(std::lround(topology.uv(v, 1) * texture.rows)));
+    }
+    cv::fillConvexPoly(out, polygon, cv::Scalar(35, 25, 60), cv::LINE_AA);  // dark red, BGR
+  }
+  return out;
+}
 
 cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
                      int height) {

@@ -13,6 +13,12 @@
 
 namespace p3d::reenactment {
 
+// The texture an animated head is drawn with: the stylized texture with the mouth opening's
+// part of the layout (geometry::FaceTopology::mouth_fill) painted dark. A closed mouth hides
+// those texels (its fill has no area); an open one shows them as the mouth's inside instead of
+// the lips stretched across it.
+cv::Mat with_dark_mouth(const cv::Mat& texture);
+
 // The right half of frame `frame` of the clip: `height` pixels square, on white. Video frames
 // without a face show the last tracked frame's expression and pose.
 cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,

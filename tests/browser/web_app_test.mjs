@@ -6,7 +6,7 @@
 // 200; a running job is canceled from the page; a non-image file and a photo without a face
 // each show their sentence; the history lists, opens and deletes jobs; no console error, no
 // request leaves the origin, and axe-core finds no serious or critical violation. With the
-// research data (../shared/data/videos), a job with a few frames of a talking-head video as its
+// research data (../shared/data/videos), a job with a shared talking-head clip as its
 // driving video: the clip plays, the viewer plays the "reenactment" animation and an
 // expression slider seeks its animation; "Animate with another video" opens an animation job.
 // Screenshots of each step go to SCREENSHOT_DIR (printed).
@@ -15,7 +15,6 @@
 
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
-import { execFileSync } from 'node:child_process';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
@@ -274,24 +273,17 @@ async function cases(page, server, consoleErrors, foreign) {
     console.log(`[${elapsed()}] no console errors, no request left ${server.origin}`);
 }
 
-// A few frames of a shared talking-head clip as a WebM, cut by ffmpeg when both are here.
-const SHARED_VIDEO = join(import.meta.dirname ?? '.', '../../../shared/data/videos/talking_woman_dagan.mp4');
+// A shared talking-head clip (169 frames; the man opens his mouth wide, so the result has a
+// named expression to set).
+const SHARED_VIDEO = join(import.meta.dirname ?? '.', '../../../shared/data/videos/talking_man_tpsmm.mp4');
 function shortClip() {
-  if (!existsSync(SHARED_VIDEO)) return null;
-  const out = join(mkdtempSync(join(tmpdir(), 'p3d-clip-')), 'driving.webm');
-  try {
-    execFileSync('ffmpeg', ['-loglevel', 'error', '-i', SHARED_VIDEO, '-frames:v', '6', '-vf', 'scale=-2:240',
-      '-an', '-c:v', 'libvpx', '-b:v', '400k', out]);
-  } catch {
-    return null;
-  }
-  return out;
+  return existsSync(SHARED_VIDEO) ? SHARED_VIDEO : null;
 }
 
 async function reenactmentCase(page, server) {
   const clip = shortClip();
   if (!clip) {
-    console.log(`[${elapsed()}] reenactment case skipped: no ${SHARED_VIDEO} (or no ffmpeg)`);
+    console.log(`[${elapsed()}] reenactment case skipped: no ${SHARED_VIDEO}`);
     return;
   }
   await page.goto(`${server.origin}/${SMALL}`);
