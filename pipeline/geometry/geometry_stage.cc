@@ -227,6 +227,7 @@ nlohmann::json geometry_summary(const GeometryResult& r) {
     return nlohmann::json{{"landmarks", f.landmarks},
                           {"pose", face::head_pose_json(f.pose)},
                           {"mesh_pose", face::head_pose_json(f.mesh_pose)},
+                          {"turn", face::head_pose_json(f.turn)},
                           {"pose_rounds", f.pose_rounds},
                           {"frontal_landmarks", f.frontal},
                           {"detector", f.detector},
