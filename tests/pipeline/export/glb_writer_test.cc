@@ -27,19 +27,24 @@ cv::Mat texture() {
   return geometry::testing::synthetic_photo(256, 256);
 }
 
+// The .glb read back by tinygltf; a failure to load fails the test.
+tinygltf::Model read_back(const std::string& bytes) {
+  tinygltf::Model model;
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  EXPECT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
+                                          reinterpret_cast<const unsigned char*>(bytes.data()),
+                                          static_cast<unsigned>(bytes.size())))
+      << err;
+  return model;
+}
+
 TEST(GlbWriterTest, ReadsBackAsAMetreSizedUnlitFaceLookingAtPlusZ) {
   const render::Mesh mesh = face_mesh();
   const std::string bytes = glb_bytes(mesh, texture());
   ASSERT_GT(bytes.size(), 12u);
   EXPECT_EQ(bytes.substr(0, 4), "glTF");
-
-  tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
-  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
-                                          reinterpret_cast<const unsigned char*>(bytes.data()),
-                                          static_cast<unsigned>(bytes.size())))
-      << err;
+  const tinygltf::Model model = read_back(bytes);
   ASSERT_EQ(model.meshes.size(), 1u);
   const tinygltf::Primitive& prim = model.meshes[0].primitives.at(0);
   const tinygltf::Accessor& pos = model.accessors[prim.attributes.at("POSITION")];
@@ -105,14 +110,7 @@ GlbOptions animated_options(const render::Mesh& mesh) {
 
 TEST(GlbWriterTest, MorphTargetsAndAnimationsReadBack) {
   const render::Mesh mesh = face_mesh();
-  const std::string bytes = glb_bytes(mesh, texture(), animated_options(mesh));
-  tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
-  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
-                                          reinterpret_cast<const unsigned char*>(bytes.data()),
-                                          static_cast<unsigned>(bytes.size())))
-      << err;
+  const tinygltf::Model model = read_back(glb_bytes(mesh, texture(), animated_options(mesh)));
   const tinygltf::Mesh& m = model.meshes.at(0);
   ASSERT_EQ(m.primitives.at(0).targets.size(), 2u);
   EXPECT_EQ(m.weights, (std::vector<double>{0, 0}));
