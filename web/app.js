@@ -489,12 +489,17 @@ function showMotion(reenactment) {
     output.htmlFor = id;
     output.textContent = '0.00';
     // An expression's animation runs its weight from 0 to 1 over 1 s: seeking sets it.
-    slider.addEventListener('input', () => {
+    slider.addEventListener('input', async () => {
       for (const other of box.querySelectorAll('input[type="range"]')) {
         if (other !== slider) other.value = '0';
       }
       for (const out of box.querySelectorAll('output')) out.textContent = Number(out.previousSibling.value).toFixed(2);
-      viewer.animationName = `expression:${name}`;
+      // The viewer starts a newly named animation from 0 when it next updates: seek after that.
+      const wanted = `expression:${name}`;
+      if (viewer.animationName !== wanted) {
+        viewer.animationName = wanted;
+        await viewer.updateComplete;
+      }
       viewer.pause();
       viewer.currentTime = Number(slider.value);
       play.textContent = 'Play the motion';

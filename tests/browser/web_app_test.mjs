@@ -317,6 +317,9 @@ async function reenactmentCase(page, server) {
   const slider = page.locator('#expressions input[type="range"]').first();
   const name = await slider.getAttribute('data-expression');
   await slider.fill('0.5');
+  // The page seeks once the viewer has switched animations.
+  await page.waitForFunction(() => document.getElementById('viewer').currentTime === 0.5, null, { timeout: 10000 })
+    .catch(() => {});
   const seeked = await page.evaluate(() => {
     const viewer = document.getElementById('viewer');
     return { name: viewer.animationName, paused: viewer.paused, time: viewer.currentTime };
