@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <limits>
 #include <map>
 #include <optional>
 
@@ -14,6 +13,7 @@
 #include "pipeline/core/image_io.h"
 #include "pipeline/face/face_detector.h"
 #include "pipeline/face/head_pose.h"
+#include "pipeline/face/mirror.h"
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/result_views.h"
 #include "proto/error.h"
@@ -79,34 +79,6 @@ cv::Mat turned_render(const geometry::GeometryResult& frontal, double yaw) {
       .image;
 }
 
-// For each vertex, the vertex at its mirror position in the UV layout (u -> 1 - u).
-std::vector<int> mirror_vertices(const render::TexCoords& uv) {
-  std::vector<int> mirror(uv.rows());
-  for (Eigen::Index i = 0; i < uv.rows(); ++i) {
-    double best = std::numeric_limits<double>::infinity();
-    for (Eigen::Index j = 0; j < uv.rows(); ++j) {
-      const double du = 1.0 - uv(i, 0) - uv(j, 0), dv = uv(i, 1) - uv(j, 1);
-      const double d = du * du + dv * dv;
-      if (d < best) best = d, mirror[i] = static_cast<int>(j);
-    }
-  }
-  return mirror;
-}
-
-// RMS distance between mesh a and mesh b mirrored (x -> -x, vertices through `mirror`), both
-// centred, over a's width.
-double mirror_rms(const render::Mesh& a, const render::Mesh& b, const std::vector<int>& mirror) {
-  const Eigen::RowVector3d ca = a.vertices.colwise().mean(), cb = b.vertices.colwise().mean();
-  double sum = 0;
-  for (Eigen::Index i = 0; i < a.vertices.rows(); ++i) {
-    Eigen::RowVector3d q = b.vertices.row(mirror[i]) - cb;
-    q.x() = -q.x();
-    sum += (a.vertices.row(i) - ca - q).squaredNorm();
-  }
-  const double width = a.vertices.col(0).maxCoeff() - a.vertices.col(0).minCoeff();
-  return std::sqrt(sum / a.vertices.rows()) / width;
-}
-
 bool passes(const json& m) {
   return m.value("found", false) && std::abs(m["yaw_proxy"].get<double>()) <= kYawProxyLimit &&
          m["jaw_balance"].get<double>() >= kJawBalanceLow &&
@@ -130,6 +102,21 @@ void label(cv::Mat& image, const std::string& text, int row, const cv::Scalar& c
 }
 
 }  // namespace
+
+double mirror_rms(const render::Mesh& a, const render::Mesh& b) {
+  std::vector<std::array<double, 2>> uv(a.uv.rows());
+  for (Eigen::Index i = 0; i < a.uv.rows(); ++i) uv[i] = {a.uv(i, 0), a.uv(i, 1)};
+  const std::vector<int> mirror = face::uv_mirror_table(uv);
+  const Eigen::RowVector3d ca = a.vertices.colwise().mean(), cb = b.vertices.colwise().mean();
+  double sum = 0;
+  for (Eigen::Index i = 0; i < a.vertices.rows(); ++i) {
+    Eigen::RowVector3d q = b.vertices.row(mirror[i]) - cb;
+    q.x() = -q.x();
+    sum += (a.vertices.row(i) - ca - q).squaredNorm();
+  }
+  const double width = a.vertices.col(0).maxCoeff() - a.vertices.col(0).minCoeff();
+  return std::sqrt(sum / a.vertices.rows()) / width;
+}
 
 double yaw_proxy(const Landmarks68& p) {
   const double eyes = distance(p[36], p[45]);
@@ -217,7 +204,6 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
   }
 
   std::map<std::string, render::Mesh> meshes;
-  std::vector<int> mirror;
   json rows = json::array();
   std::vector<cv::Mat> strips;
   int passed = 0, measured = 0;
@@ -234,6 +220,9 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
       const geometry::GeometryResult geo = geometry::run_geometry(c.content, c.style, geo_options);
       row["content_pose"] = face::head_pose_json(geo.content.pose);
       row["style_pose"] = face::head_pose_json(geo.style.pose);
+      // The face mesh's own reading, before the refinement: how much it under-reads a turn.
+      row["content_mesh_pose"] = face::head_pose_json(geo.content.mesh_pose);
+      row["style_mesh_pose"] = face::head_pose_json(geo.style.mesh_pose);
       const pipeline::ResultView view =
           pipeline::render_result_view(geo.mesh, geo.texture, "frontal", 0, 0, options.view_size);
       json m = measure_frontal_render(view.image);
@@ -241,9 +230,8 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
       row["pass"] = passes(m);
       passed += row["pass"].get<bool>();
       ++measured;
-      if (mirror.empty()) mirror = mirror_vertices(geo.mesh.uv);
       if (!c.mirror_of.empty() && meshes.count(c.mirror_of)) {
-        row["mirror_rms_of_face_width"] = mirror_rms(meshes[c.mirror_of], geo.mesh, mirror);
+        row["mirror_rms_of_face_width"] = mirror_rms(meshes[c.mirror_of], geo.mesh);
       }
       meshes[c.name] = geo.mesh;
       cv::Mat render = m.value("found", false)
@@ -307,29 +295,31 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
 std::string pose_summary_table(const json& report) {
   std::string out;
   char line[256];
-  std::snprintf(line, sizeof line, "%-44s %9s %9s %7s %7s %10s %5s\n", "case", "in yaw", "art yaw",
-                "proxy", "jaw", "mirror rms", "pass");
+  std::snprintf(line, sizeof line, "%-46s %15s %15s %7s %6s %7s %5s\n", "case", "photo yaw (mesh)",
+                "art yaw (mesh)", "proxy", "jaw", "mirror", "pass");
   out += line;
+  const auto yaw = [](const json& pose) { return pose["yaw_deg"].get<double>(); };
   for (const json& row : report["cases"]) {
+    const std::string name = row["case"].get<std::string>();
     if (!row.contains("frontal")) {
-      std::snprintf(line, sizeof line, "%-44s %s\n", row["case"].get<std::string>().c_str(),
+      std::snprintf(line, sizeof line, "%-46s %s\n", name.c_str(),
                     row["error"]["code"].get<std::string>().c_str());
       out += line;
       continue;
     }
     const json& m = row["frontal"];
     const bool found = m.value("found", false);
-    std::snprintf(
-        line, sizeof line, "%-44s %+9.1f %+9.1f %+7.3f %7.3f %10s %5s\n",
-        row["case"].get<std::string>().c_str(), row["content_pose"]["yaw_deg"].get<double>(),
-        row["style_pose"]["yaw_deg"].get<double>(), found ? m["yaw_proxy"].get<double>() : NAN,
-        found ? m["jaw_balance"].get<double>() : NAN,
-        row.contains("mirror_rms_of_face_width")
-            ? (std::to_string(row["mirror_rms_of_face_width"].get<double>() * 100).substr(0, 5) +
-               " %")
-                  .c_str()
-            : "",
-        row["pass"].get<bool>() ? "yes" : "NO");
+    char mirror[16] = "";
+    if (row.contains("mirror_rms_of_face_width")) {
+      std::snprintf(mirror, sizeof mirror, "%.2f %%",
+                    100 * row["mirror_rms_of_face_width"].get<double>());
+    }
+    std::snprintf(line, sizeof line, "%-46s %+6.1f (%+6.1f) %+6.1f (%+6.1f) %+7.3f %6.3f %7s %5s\n",
+                  name.c_str(), yaw(row["content_pose"]), yaw(row["content_mesh_pose"]),
+                  yaw(row["style_pose"]), yaw(row["style_mesh_pose"]),
+                  found ? m["yaw_proxy"].get<double>() : NAN,
+                  found ? m["jaw_balance"].get<double>() : NAN, mirror,
+                  row["pass"].get<bool>() ? "yes" : "NO");
     out += line;
   }
   std::snprintf(line, sizeof line, "passed %d of %d; worst mirror RMS %.2f %% of the face width\n",

@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "pipeline/render/mesh.h"
 #include "proto/job.h"
 
 namespace p3d::evaluation {
@@ -32,6 +33,11 @@ double jaw_balance(const Landmarks68& points);
 // Targets of the issue: |yaw proxy| <= 0.05 and jaw balance in [0.45, 0.55].
 inline constexpr double kYawProxyLimit = 0.05;
 inline constexpr double kJawBalanceLow = 0.45, kJawBalanceHigh = 0.55;
+
+// RMS distance between two meshes of one layout, `b` mirrored (x -> -x, each vertex taken from
+// its mirror vertex of the UV layout), both centred, over the width of `a`: 0 when `b` is the
+// mirror image of `a`.
+double mirror_rms(const render::Mesh& a, const render::Mesh& b);
 
 // Landmarks on a frontal render and the measures from them ("found": false without a face).
 nlohmann::json measure_frontal_render(const cv::Mat& render);

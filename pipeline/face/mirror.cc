@@ -40,20 +40,20 @@ const std::array<int, 68>& landmark_mirror_table() {
   return table;
 }
 
-const std::vector<int>& mesh_mirror_table() {
-  static const std::vector<int> table = [] {
-    const CanonicalMesh canonical = load_canonical_mesh();
-    std::vector<int> t(canonical.uv.size());
-    for (size_t i = 0; i < t.size(); ++i) {
-      double best = std::numeric_limits<double>::infinity();
-      for (size_t j = 0; j < t.size(); ++j) {
-        const double du = 1.0 - canonical.uv[i][0] - canonical.uv[j][0];
-        const double dv = canonical.uv[i][1] - canonical.uv[j][1];
-        if (du * du + dv * dv < best) best = du * du + dv * dv, t[i] = static_cast<int>(j);
-      }
+std::vector<int> uv_mirror_table(const std::vector<std::array<double, 2>>& uv) {
+  std::vector<int> table(uv.size());
+  for (size_t i = 0; i < uv.size(); ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t j = 0; j < uv.size(); ++j) {
+      const double du = 1.0 - uv[i][0] - uv[j][0], dv = uv[i][1] - uv[j][1];
+      if (du * du + dv * dv < best) best = du * du + dv * dv, table[i] = static_cast<int>(j);
     }
-    return t;
-  }();
+  }
+  return table;
+}
+
+const std::vector<int>& mesh_mirror_table() {
+  static const std::vector<int> table = uv_mirror_table(load_canonical_mesh().uv);
   return table;
 }
 
@@ -96,12 +96,8 @@ FaceResult analyze_with_mirror(const FaceAnalyzer& analyzer, const cv::Mat& bgr,
     if (e.code() != ErrorCode::kNoFace) throw;
     return result;
   }
+  // with_mesh: every path of analyze gives the mesh.
   Face& face = result.face;
-  if (face.mesh468.size() != 468)
-    face.mesh468 = analyzer.face_mesh_from_landmarks(bgr, face.landmarks68);
-  if (seen.face.mesh468.size() != 468) {
-    seen.face.mesh468 = analyzer.face_mesh_from_landmarks(flipped, seen.face.landmarks68);
-  }
   const Landmarks68 back = mirror_landmarks(seen.face.landmarks68, axis);
   const Mesh468 mesh_back = mirror_mesh(seen.face.mesh468, axis);
   // The same face? Its eye centres within a third of the eye distance. If not, one of the two

@@ -12,8 +12,10 @@ namespace p3d::face {
 
 // Index of each iBUG point's mirror image.
 const std::array<int, 68>& landmark_mirror_table();
-// Index of each face-mesh point's mirror image: the canonical UV layout is left-right symmetric
-// about u = 0.5 (asset facemesh_coords).
+// For each point of a UV layout that is left-right symmetric about u = 0.5, the point nearest its
+// mirror position (u -> 1 - u): the face mesh's layout, or a mesh subdivided from it.
+std::vector<int> uv_mirror_table(const std::vector<std::array<double, 2>>& uv);
+// uv_mirror_table of the 468-point face mesh (asset facemesh_coords), computed once.
 const std::vector<int>& mesh_mirror_table();
 
 Landmarks68 mirror_landmarks(const Landmarks68& points, double axis = 0);

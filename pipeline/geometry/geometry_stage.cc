@@ -52,14 +52,10 @@ std::shared_ptr<const translation::LandmarkTranslator> translator(
   return entry;
 }
 
-// The face's landmarks, its head pose and the frontalised landmarks; the mesh is computed from
-// the landmarks where the detection path gave none.
+// The face's landmarks, its head pose and the frontalised landmarks, and its mesh in `mesh_out`.
 FaceFound to_found(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
                    const face::FaceResult& r, face::Mesh468* mesh_out) {
-  face::Mesh468 mesh = r.face.mesh468;
-  if (mesh.size() != static_cast<size_t>(kFaceMeshPoints)) {
-    mesh = analyzer.face_mesh_from_landmarks(image, r.face.landmarks68);
-  }
+  const face::Mesh468& mesh = r.face.mesh468;  // analyze_with_mirror always has it
   FaceFound found;
   found.landmarks = r.face.landmarks68;
   const PoseRefinement refined = refine_head_pose(analyzer, image, mesh);
@@ -70,7 +66,7 @@ FaceFound to_found(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
   found.frontal = face::frontalize_landmarks(analyzer, found.landmarks, mesh, found.turn);
   found.detector = r.face.detector;
   found.faces_found = r.faces_found;
-  if (mesh_out) *mesh_out = std::move(mesh);
+  if (mesh_out) *mesh_out = mesh;
   return found;
 }
 

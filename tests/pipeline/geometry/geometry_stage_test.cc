@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 
 #include "pipeline/core/image_io.h"
+#include "pipeline/evaluation/pose_evaluation.h"
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
@@ -133,22 +134,7 @@ TEST(GeometryStageTest, MirroredInputsGiveAMirroredResult) {
   EXPECT_NEAR(a.style.pose.yaw_deg, -b.style.pose.yaw_deg, 2);
   EXPECT_NEAR(a.content.pose.roll_deg, -b.content.pose.roll_deg, 2);
   // Vertex by vertex through the UV layout's mirror (u -> 1 - u), x mirrored about the centre.
-  const Eigen::Index n = a.mesh.vertices.rows();
-  const Eigen::RowVector3d ca = a.mesh.vertices.colwise().mean(),
-                           cb = b.mesh.vertices.colwise().mean();
-  double sum = 0;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    Eigen::Index best = 0;
-    (b.mesh.uv.rowwise() - Eigen::RowVector2d(1 - a.mesh.uv(i, 0), a.mesh.uv(i, 1)))
-        .rowwise()
-        .squaredNorm()
-        .minCoeff(&best);
-    Eigen::RowVector3d q = b.mesh.vertices.row(best) - cb;
-    q.x() = -q.x();
-    sum += (a.mesh.vertices.row(i) - ca - q).squaredNorm();
-  }
-  const double width = a.mesh.vertices.col(0).maxCoeff() - a.mesh.vertices.col(0).minCoeff();
-  EXPECT_LT(std::sqrt(sum / n) / width, 0.01);
+  EXPECT_LT(evaluation::mirror_rms(a.mesh, b.mesh), 0.01);
 }
 
 }  // namespace
