@@ -162,7 +162,9 @@ std::optional<UploadedFile> read_video(const ApiContext& ctx, const Request& req
     const TempFile file(bytes);
     core::VideoDecodeOptions options;
     options.max_side = 64;
-    options.timeout_seconds = 60;
+    // The check holds an HTTP thread, so a decoder that runs this long on an upload is stopped
+    // and the video refused (a hostile file kept the fuzzer's request 60 s in the decoder).
+    options.timeout_seconds = 10;
     core::read_video_file(file.path(), "video", limits, options);
   } catch (const Error& e) {
     throw Error(e.code(), part + ": " + e.what());
