@@ -115,13 +115,15 @@ std::vector<Pair> bench_pairs(const Args& args) {
 }
 
 int run_bench(Args& args) {
-  args.parse({"pair", "presets", "feature-net", "iterations", "out", "threads", "seed"}, {});
+  args.parse(
+      {"pair", "presets", "feature-net", "precision", "iterations", "out", "threads", "seed"}, {});
   if (args.help()) {
     std::cout
         << "  --pair C:S          a content:style pair of image paths; repeat for more\n"
            "                      (default: three dev pairs of the research data)\n"
            "  --presets LIST      comma-separated presets (default fast,default)\n"
            "  --feature-net NAME  texture feature network (default: the product's)\n"
+           "  --precision P       the texture loss's products: auto, float32, bfloat16\n"
            "  --iterations N      override the presets' iteration counts\n"
            "  --threads N         torch threads of each job (default: the machine's)\n"
            "  --seed N            job seed (default 0)\n"
@@ -154,6 +156,7 @@ int run_bench(Args& args) {
                                pair.style.string(), "--out", (dir / "job").string(), "--preset",
                                preset, "--seed", args.value_or("seed", "0")});
       if (const auto f = args.value("feature-net")) argv.insert(argv.end(), {"--feature-net", *f});
+      if (const auto p = args.value("precision")) argv.insert(argv.end(), {"--precision", *p});
       if (const auto n = args.value("iterations")) argv.insert(argv.end(), {"--iterations", *n});
       std::fprintf(stderr, "[bench] %s %s ...\n", preset.c_str(), pair.name.c_str());
       const ChildRun child = run_child(argv, dir / "log.txt");
@@ -206,6 +209,7 @@ int run_bench(Args& args) {
 
 P3D_COMMAND("bench",
             "bench [--pair CONTENT:STYLE ...] [--presets fast,default,high] [--feature-net NAME] "
+            "[--precision P] "
             "[--iterations N] [--threads N] [--seed N] [--out DIR]",
             "per-stage times and peak memory of whole stylize jobs, per preset", run_bench);
 

@@ -15,9 +15,10 @@ namespace p3d::cli {
 namespace {
 
 int run_eval(Args& args) {
-  args.parse({"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations",
-              "view-size", "texture-size", "seed", "feature-net", "style-weight", "content-weight"},
-             {"no-2d"});
+  args.parse(
+      {"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations", "view-size",
+       "texture-size", "seed", "feature-net", "precision", "style-weight", "content-weight"},
+      {"no-2d"});
   if (args.help()) {
     std::cout << "  --pairs N                 the first N of all content x style pairs, "
                  "ordered so every image appears (N >= the larger count; default all)\n"
@@ -43,6 +44,7 @@ int run_eval(Args& args) {
   options.named_pairs = pair_flags(args);
   options.params = job_params_from_flags(args);
   options.feature_net = args.value_or("feature-net", "");
+  options.precision = args.value_or("precision", "");
   options.with_2d = !args.has("no-2d");
   std::filesystem::create_directories(options.out_dir);
 
@@ -56,7 +58,7 @@ P3D_COMMAND("eval",
             "eval --content-dir DIR --style-dir DIR --out DIR [--pairs N | --pair CONTENT:STYLE "
             "...] [--preset fast|default|high] [--iterations N] [--view-size PX] "
             "[--texture-size PX] [--seed N] [--style-weight W] [--content-weight W] "
-            "[--feature-net NAME] [--no-2d]",
+            "[--feature-net NAME] [--precision auto|float32|bfloat16] [--no-2d]",
             "identity and style scores of stylizations vs geometry-only and 2D baselines",
             run_eval);
 

@@ -4,10 +4,12 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 
 #include "cli/args.h"
 #include "cli/command.h"
 #include "cli/job_flags.h"
+#include "pipeline/core/torch_profile.h"
 #include "pipeline/job.h"
 #include "proto/error.h"
 
@@ -18,11 +20,14 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 int run_stylize_command(Args& args) {
-  args.parse(
-      {"content", "style", "out", "preset", "seed", "style-weight", "content-weight", "scale",
-       "iterations", "view-size", "texture-size", "content-landmarks", "style-landmarks",
-       "feature-net", "score-every", "preview-every", "detail-levels", "driving"},
-      {"no-views"});
+  args.parse({"content",         "style",        "out",
+              "preset",          "seed",         "style-weight",
+              "content-weight",  "scale",        "iterations",
+              "view-size",       "texture-size", "content-landmarks",
+              "style-landmarks", "feature-net",  "precision",
+              "profile",         "score-every",  "preview-every",
+              "detail-levels",   "driving"},
+             {"no-views"});
   if (args.help()) return 0;
   args.expect_positionals(0, 0, "flags only (see --help)");
   for (const char* required : {"content", "style", "out"}) {
@@ -39,6 +44,7 @@ int run_stylize_command(Args& args) {
   fs::create_directories(input.output_dir);
   pipeline::StylizeExtras extras;
   extras.feature_net = args.value_or("feature-net", "");
+  extras.precision = args.value_or("precision", "");
   extras.write_views = !args.has("no-views");
   extras.score_every = args.int_or("score-every", extras.score_every, 0, 5000);
   extras.preview_every = args.int_or("preview-every", extras.preview_every, 0, 5000);
@@ -50,7 +56,10 @@ int run_stylize_command(Args& args) {
                  100.0 * p.fraction);
   };
   const std::atomic<bool> cancel{false};
+  std::optional<core::TorchProfile> profile;
+  if (auto path = args.value("profile")) profile.emplace(*path);
   const JobOutcome outcome = pipeline::run_stylize(input, extras, progress, cancel);
+  profile.reset();  // writes the trace
   std::cout << json{{"out", input.output_dir.string()},
                     {"artifacts", outcome.artifacts},
                     {"stage_seconds", outcome.stage_seconds}}
@@ -63,7 +72,8 @@ P3D_COMMAND("stylize",
             "stylize --content PHOTO --style ARTWORK --out DIR [--preset fast|default|high] "
             "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
             "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
-            "[--feature-net NAME] [--score-every N] [--preview-every N] [--detail-levels N] "
+            "[--feature-net NAME] [--precision auto|float32|bfloat16] [--score-every N] "
+            "[--preview-every N] [--detail-levels N] [--profile TRACE.json] "
             "[--no-views] [--driving VIDEO]",
             "stylize a photo after an artwork: model.glb, texture, views, result.json; with "
             "--driving, the head animated by the video (reenactment.webm)",

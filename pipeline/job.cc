@@ -133,6 +133,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   texture::TextureStageOptions tex_options =
       texture::job_texture_options(params, extras.feature_net);
   tex_options.detail_levels = extras.detail_levels;
+  tex_options.precision = extras.precision;
   tex_options.Check();
   JobOutcome outcome;
   ArtifactWriter writer(input.output_dir);
@@ -305,6 +306,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   if (driving) result["reenactment"] = reenactment_record;
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;
+  tex_json["precision"] = tex.precision;
   tex_json["detail_levels"] = tex.detail_levels;  // resolved
   tex_json["texels_per_pixel"] = tex.texels_per_pixel;
   tex_json["seconds"] = {{"views", tex.view_seconds},

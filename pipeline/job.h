@@ -13,6 +13,7 @@ namespace p3d::pipeline {
 // Choices that are not part of the public job parameters (benchmarks and evaluation).
 struct StylizeExtras {
   std::string feature_net;  // "" = the default network (see texture_stage.h)
+  std::string precision;    // "" = the default (TextureStageOptions::precision)
   bool write_views = true;  // rendered views and the contact sheet
   // Iterations between scores of the texture as it is optimised (result.json scores.curve,
   // also at iteration 0 and after the last); 0 = none.

@@ -24,6 +24,7 @@ add_library(p3d_core
   image_io.cc
   process_setup.cc
   sha256.cc
+  torch_profile.cc
   video_io.cc
 )
 target_include_directories(p3d_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -151,6 +151,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   run.record["picture"] = picture;
   run.record["seconds"] = seconds;
   run.record["feature_net"] = ours.feature_net;
+  run.record["precision"] = ours.precision;
   run.record["content_detector"] = geo.content.detector;
   run.record["style_detector"] = geo.style.detector;
   run.ok = true;
@@ -227,8 +228,9 @@ std::vector<std::pair<int, int>> select_pairs(int contents, int styles, int coun
 
 json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   const auto start = Clock::now();
-  const texture::TextureStageOptions tex_options =
+  texture::TextureStageOptions tex_options =
       texture::job_texture_options(options.params, options.feature_net);
+  tex_options.precision = options.precision;
   const geometry::GeometryOptions geo_options =
       geometry::job_geometry_options(options.params, tex_options.texture_size);
   const std::vector<fs::path> contents = core::image_files_in(options.content_dir);

@@ -30,6 +30,7 @@ struct EvalOptions {
   std::vector<std::pair<std::string, std::string>> named_pairs;
   JobParams params;         // preset, iterations, view and texture size, seed, as stylize
   std::string feature_net;  // "" = the default (texture_stage.h)
+  std::string precision;    // "" = the default (TextureStageOptions::precision)
   // The 2D STROTSS baseline costs as much as ours; comparing texture networks needs it once.
   bool with_2d = true;
 };

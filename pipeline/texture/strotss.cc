@@ -24,6 +24,12 @@ torch::Tensor shuffled_head(const torch::Tensor& rows, int64_t count, std::mt199
   return rows.index_select(0, torch::tensor(order, torch::kInt64));
 }
 
+// a b, in `precision` (float32 out either way).
+torch::Tensor product(const torch::Tensor& a, const torch::Tensor& b, Precision precision) {
+  if (precision == Precision::kFloat32) return a.mm(b);
+  return a.to(torch::kBFloat16).mm(b.to(torch::kBFloat16)).to(torch::kFloat32);
+}
+
 torch::Tensor unit_rows(const torch::Tensor& x) {
   return x / x.norm(2, 1, true).clamp_min(1e-8);
 }
@@ -37,6 +43,20 @@ torch::Tensor decorrelate_rgb(const torch::Tensor& rgb) {
 }
 
 }  // namespace
+
+Precision parse_precision(const std::string& name) {
+  if (name == "float32") return Precision::kFloat32;
+  if (name == "bfloat16") return Precision::kBFloat16;
+  if (name == "auto") {
+    return __builtin_cpu_supports("avx512bf16") ? Precision::kBFloat16 : Precision::kFloat32;
+  }
+  throw Error(ErrorCode::kInvalidArgument,
+              "precision: '" + name + "' is not one of auto, float32, bfloat16");
+}
+
+const char* precision_name(Precision precision) {
+  return precision == Precision::kBFloat16 ? "bfloat16" : "float32";
+}
 
 torch::Tensor draw_locations(const torch::Tensor& mask, int64_t count, std::mt19937_64& rng) {
   const torch::Tensor all = masked_pixels(mask);
@@ -77,8 +97,8 @@ torch::Tensor sample_hypercolumns(const std::vector<torch::Tensor>& maps,
   return torch::cat(columns, 1);
 }
 
-torch::Tensor cosine_distance(const torch::Tensor& x, const torch::Tensor& y) {
-  return 1.0 - unit_rows(x).mm(unit_rows(y).t());
+torch::Tensor cosine_distance(const torch::Tensor& x, const torch::Tensor& y, Precision precision) {
+  return 1.0 - product(unit_rows(x), unit_rows(y).t(), precision);
 }
 
 torch::Tensor euclidean_distance(const torch::Tensor& x, const torch::Tensor& y) {
@@ -91,21 +111,22 @@ torch::Tensor relaxed_emd(const torch::Tensor& cost) {
   return torch::max(std::get<0>(cost.min(1)).mean(), std::get<0>(cost.min(0)).mean());
 }
 
-torch::Tensor style_term(const torch::Tensor& x, const torch::Tensor& y) {
-  return relaxed_emd(cosine_distance(x, y));
+torch::Tensor style_term(const torch::Tensor& x, const torch::Tensor& y, Precision precision) {
+  return relaxed_emd(cosine_distance(x, y, precision));
 }
 
 namespace {
 
-torch::Tensor covariance(const torch::Tensor& x, const torch::Tensor& mean) {
+torch::Tensor covariance(const torch::Tensor& x, const torch::Tensor& mean,
+                         Precision precision = Precision::kFloat32) {
   const torch::Tensor c = x - mean;
-  return c.t().mm(c) / static_cast<double>(x.size(0) - 1);
+  return product(c.t(), c, precision) / static_cast<double>(x.size(0) - 1);
 }
 
 torch::Tensor moment_to(const torch::Tensor& x, const torch::Tensor& mean_y,
-                        const torch::Tensor& cov_y) {
+                        const torch::Tensor& cov_y, Precision precision) {
   const torch::Tensor mean_x = x.mean(0, true);
-  return (mean_x - mean_y).abs().mean() + (covariance(x, mean_x) - cov_y).abs().mean();
+  return (mean_x - mean_y).abs().mean() + (covariance(x, mean_x, precision) - cov_y).abs().mean();
 }
 
 torch::Tensor palette_to(const torch::Tensor& x, const torch::Tensor& palette_y) {
@@ -115,19 +136,19 @@ torch::Tensor palette_to(const torch::Tensor& x, const torch::Tensor& palette_y)
 
 }  // namespace
 
-torch::Tensor moment_term(const torch::Tensor& x, const torch::Tensor& y) {
+torch::Tensor moment_term(const torch::Tensor& x, const torch::Tensor& y, Precision precision) {
   const torch::Tensor mean_y = y.mean(0, true);
-  return moment_to(x, mean_y, covariance(y, mean_y));
+  return moment_to(x, mean_y, covariance(y, mean_y), precision);
 }
 
 torch::Tensor palette_term(const torch::Tensor& x, const torch::Tensor& y) {
   return palette_to(x, decorrelate_rgb(y.narrow(1, 0, 3)));
 }
 
-torch::Tensor content_term(const torch::Tensor& x, const torch::Tensor& y) {
-  torch::Tensor mx = cosine_distance(x, x);
+torch::Tensor content_term(const torch::Tensor& x, const torch::Tensor& y, Precision precision) {
+  torch::Tensor mx = cosine_distance(x, x, precision);
   mx = mx / mx.sum(0, true);
-  torch::Tensor my = cosine_distance(y, y);
+  torch::Tensor my = cosine_distance(y, y, precision);
   my = my / my.sum(0, true);
   return (mx - my).abs().mean() * static_cast<double>(x.size(0));
 }
@@ -147,15 +168,16 @@ StyleTarget make_style_target(const torch::Tensor& style) {
 }
 
 StrotssTerms strotss_loss(const torch::Tensor& output, const torch::Tensor& content,
-                          const StyleTarget& style, double content_weight, double style_weight) {
+                          const StyleTarget& style, double content_weight, double style_weight,
+                          Precision precision) {
   if (output.dim() != 2 || output.sizes() != content.sizes() ||
       style.columns.size(1) != output.size(1) || output.size(1) < 3 || output.size(0) < 2) {
     throw Error(ErrorCode::kInternal, "strotss_loss: mismatched hypercolumn sets");
   }
   StrotssTerms t;
-  t.content = content_term(output, content);
-  t.style = relaxed_emd(1.0 - unit_rows(output).mm(style.unit.t()));
-  t.moment = moment_to(output, style.mean, style.covariance);
+  t.content = content_term(output, content, precision);
+  t.style = relaxed_emd(1.0 - product(unit_rows(output), style.unit.t(), precision));
+  t.moment = moment_to(output, style.mean, style.covariance, precision);
   t.palette = palette_to(output, style.palette);
   const double palette_weight = 1.0 / std::max(content_weight, 1.0);
   t.total = (content_weight * t.content +

@@ -9,9 +9,22 @@
 
 #include <cstdint>
 #include <random>
+#include <string>
 #include <vector>
 
 namespace p3d::texture {
+
+// Number format of the loss's large matrix products (the cost matrices and the covariance),
+// which are most of an iteration's work: bfloat16 inputs with float32 accumulation (oneDNN's
+// AVX-512 BF16 kernels) are about 3x faster than float32 on CPUs that have them. Every other
+// operation, the moments' means and the optimiser stay in float32.
+enum class Precision { kFloat32, kBFloat16 };
+
+// "float32", "bfloat16", or "auto": bfloat16 where the CPU has AVX-512 BF16 instructions (without
+// them bfloat16 products are emulated and slower than float32). Throws
+// p3d::Error(kInvalidArgument) for another name.
+Precision parse_precision(const std::string& name);
+const char* precision_name(Precision precision);
 
 // Pixel locations to sample: a strided grid with a random offset over the pixels where `mask`
 // ([H, W] bool) is set, shuffled, the first `count` kept (fewer when the mask is small). The
@@ -29,22 +42,26 @@ torch::Tensor sample_hypercolumns(const std::vector<torch::Tensor>& maps,
                                   const torch::Tensor& locations, int64_t height, int64_t width);
 
 // 1 - cos(x_i, y_j): [N, M] from [N, C] and [M, C].
-torch::Tensor cosine_distance(const torch::Tensor& x, const torch::Tensor& y);
+torch::Tensor cosine_distance(const torch::Tensor& x, const torch::Tensor& y,
+                              Precision precision = Precision::kFloat32);
 // sqrt(clamp(|x_i - y_j|^2, 1e-5, 1e5) / C), the reference's Euclidean cost.
 torch::Tensor euclidean_distance(const torch::Tensor& x, const torch::Tensor& y);
 // max(mean_i min_j C_ij, mean_j min_i C_ij).
 torch::Tensor relaxed_emd(const torch::Tensor& cost);
 
 // Relaxed EMD on cosine distance of two hypercolumn sets.
-torch::Tensor style_term(const torch::Tensor& x, const torch::Tensor& y);
+torch::Tensor style_term(const torch::Tensor& x, const torch::Tensor& y,
+                         Precision precision = Precision::kFloat32);
 // mean|mu_x - mu_y| + mean|Sigma_x - Sigma_y| over the channels (unbiased covariance).
-torch::Tensor moment_term(const torch::Tensor& x, const torch::Tensor& y);
+torch::Tensor moment_term(const torch::Tensor& x, const torch::Tensor& y,
+                          Precision precision = Precision::kFloat32);
 // Relaxed EMD on the first three channels in the reference's decorrelated colour space with
 // cost cosine + Euclidean distance.
 torch::Tensor palette_term(const torch::Tensor& x, const torch::Tensor& y);
 // Self-similarity: cosine-distance matrices of x and of y over their own rows, each column
 // normalised to sum 1; mean|Mx - My| times the row count. x and y are paired row by row.
-torch::Tensor content_term(const torch::Tensor& x, const torch::Tensor& y);
+torch::Tensor content_term(const torch::Tensor& x, const torch::Tensor& y,
+                           Precision precision = Precision::kFloat32);
 
 // What the loss needs of the style hypercolumns, computed once per job: the unit rows for the
 // cosine costs, the moments, the decorrelated palette.
@@ -67,6 +84,6 @@ struct StrotssTerms {
 // style: from the [M, C] hypercolumns of the style image.
 StrotssTerms strotss_loss(const torch::Tensor& output, const torch::Tensor& content,
                           const StyleTarget& style, double content_weight,
-                          double style_weight = 1.0);
+                          double style_weight = 1.0, Precision precision = Precision::kFloat32);
 
 }  // namespace p3d::texture

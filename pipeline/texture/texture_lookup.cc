@@ -77,17 +77,28 @@ double texels_per_pixel(const ViewSampler& view, int64_t texture_size) {
   return steps.median().item<double>() * 0.5 * static_cast<double>(texture_size);
 }
 
+torch::Tensor lookup(const torch::Tensor& texture, const ViewSampler& view) {
+  if (texture.dim() != 4 || texture.size(0) != 1) {
+    throw Error(ErrorCode::kInternal, "lookup: texture must be [1, C, T, T]");
+  }
+  return F::grid_sample(texture, view.grid,
+                        F::GridSampleFuncOptions()
+                            .mode(torch::kBilinear)
+                            .padding_mode(torch::kBorder)
+                            .align_corners(false));
+}
+
+torch::Tensor composite(const torch::Tensor& colour, const ViewSampler& view,
+                        const torch::Tensor& background) {
+  return view.coverage * colour + (1.0 - view.coverage) * background.view({1, 3, 1, 1});
+}
+
 torch::Tensor render_view(const torch::Tensor& texture, const ViewSampler& view,
                           const torch::Tensor& background) {
-  if (texture.dim() != 4 || texture.size(0) != 1 || texture.size(1) != 3) {
+  if (texture.dim() != 4 || texture.size(1) != 3) {
     throw Error(ErrorCode::kInternal, "render_view: texture must be [1, 3, T, T]");
   }
-  const torch::Tensor sampled = F::grid_sample(texture, view.grid,
-                                               F::GridSampleFuncOptions()
-                                                   .mode(torch::kBilinear)
-                                                   .padding_mode(torch::kBorder)
-                                                   .align_corners(false));
-  return view.coverage * sampled + (1.0 - view.coverage) * background.view({1, 3, 1, 1});
+  return composite(lookup(texture, view), view, background);
 }
 
 }  // namespace p3d::texture

@@ -35,8 +35,15 @@ ViewSampler flat_view_sampler(const render::Mesh& mesh, int size);
 // every texel; 4 = a texel in 16 is sampled at full weight, the rest only through neighbours.
 double texels_per_pixel(const ViewSampler& view, int64_t texture_size);
 
-// texture: [1, 3, T, T] (any float range); background: [3] colour behind the mesh.
-// Returns [1, 3, H, W] = coverage * bilinear(texture, uv) + (1 - coverage) * background.
+// texture: [1, C, T, T] (any float range, any T). Returns [1, C, H, W] = bilinear(texture, uv).
+torch::Tensor lookup(const torch::Tensor& texture, const ViewSampler& view);
+
+// colour: [1, 3, H, W] (a lookup); background: [3] colour behind the mesh. Returns
+// coverage * colour + (1 - coverage) * background.
+torch::Tensor composite(const torch::Tensor& colour, const ViewSampler& view,
+                        const torch::Tensor& background);
+
+// texture: [1, 3, T, T]. composite(lookup(texture, view), view, background).
 torch::Tensor render_view(const torch::Tensor& texture, const ViewSampler& view,
                           const torch::Tensor& background);
 

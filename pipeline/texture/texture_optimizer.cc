@@ -95,14 +95,29 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
     }
   }
 
-  std::vector<torch::Tensor> levels = build_pyramid(content_texture.detach(), s.pyramid_levels);
-  const std::vector<torch::Tensor> optimized(levels.begin() + s.detail_levels, levels.end());
-  for (const torch::Tensor& l : optimized) l.requires_grad_(true);
-  torch::optim::Adam optimizer(optimized, torch::optim::AdamOptions(s.learning_rate));
-  const auto take_snapshot = [&](int iteration) {
-    if (!snapshot) return;
+  // The finest detail_levels levels are not optimised, so the texture is U(coarse) + detail:
+  // `coarse` the content downsampled by 2^detail_levels, optimised as a Laplacian pyramid of its
+  // own; U its bilinear upsampling to full size; `detail` the constant rest, so that iteration 0
+  // shows the content exactly. A view looks both up separately (the lookup of an upsampled
+  // image is the lookup of the image, up to the kinks between its texels), and the detail's
+  // lookup is made once per view: no iteration touches a full-size texture, whose upsampling,
+  // lookup and gradients were a quarter of an iteration at the default preset.
+  torch::Tensor coarse_content = content_texture.detach();
+  for (int l = 0; l < s.detail_levels; ++l) {
+    coarse_content = F::avg_pool2d(coarse_content, F::AvgPool2dFuncOptions(2));
+  }
+  const torch::Tensor detail = content_texture.detach() - upsample(coarse_content, size);
+  const std::vector<torch::Tensor> levels =
+      build_pyramid(coarse_content, s.pyramid_levels - s.detail_levels);
+  for (const torch::Tensor& l : levels) l.requires_grad_(true);
+  torch::optim::Adam optimizer(levels, torch::optim::AdamOptions(s.learning_rate));
+  const auto full_texture = [&] {
     torch::NoGradGuard no_grad;
-    snapshot(iteration, reconstruct_pyramid(levels).clamp(0.0, 1.0));
+    return (upsample(reconstruct_pyramid(levels), size) + detail).clamp(0.0, 1.0);
+  };
+  std::vector<torch::Tensor> detail_lookups(views.size());
+  const auto take_snapshot = [&](int iteration) {
+    if (snapshot) snapshot(iteration, full_texture());
   };
   if (s.snapshot_every > 0) take_snapshot(0);
 
@@ -146,14 +161,18 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
     using Clock = std::chrono::steady_clock;
     const Clock::time_point t0 = Clock::now();
     optimizer.zero_grad();
-    const torch::Tensor texture = reconstruct_pyramid(levels);
-    const torch::Tensor stylized = render_view(texture, view, background);
+    if (!detail_lookups[v].defined()) {
+      torch::NoGradGuard no_grad;
+      detail_lookups[v] = lookup(detail, view);
+    }
+    const torch::Tensor stylized =
+        composite(lookup(reconstruct_pyramid(levels), view) + detail_lookups[v], view, background);
     const Clock::time_point t1 = Clock::now();
     const std::vector<torch::Tensor> maps = hypercolumn_maps(net, stylized);
     const Clock::time_point t2 = Clock::now();
     const torch::Tensor output_columns = sample_hypercolumns(maps, where, h, w);
     const StrotssTerms loss = strotss_loss(output_columns, content_columns, style_target,
-                                           s.content_weight, s.style_weight);
+                                           s.content_weight, s.style_weight, s.precision);
     const Clock::time_point t3 = Clock::now();
     loss.total.backward();
     const Clock::time_point t4 = Clock::now();
@@ -170,8 +189,7 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
       take_snapshot(it + 1);
     }
   }
-  torch::NoGradGuard no_grad;
-  return reconstruct_pyramid(levels).clamp(0.0, 1.0);
+  return full_texture();
 }
 
 }  // namespace p3d::texture

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "pipeline/texture/feature_net.h"
+#include "pipeline/texture/strotss.h"
 #include "pipeline/texture/texture_lookup.h"
 #include "pipeline/texture/texture_stage.h"
 
@@ -34,6 +35,7 @@ struct OptimizerSettings {
   int snapshot_every = 0;       // iterations between snapshots (0 = none)
   double content_weight = 1.0;  // cw of the STROTSS total
   double style_weight = 1.0;
+  Precision precision = Precision::kFloat32;  // the loss's matrix products (strotss.h)
   uint64_t seed = 0;
 };
 

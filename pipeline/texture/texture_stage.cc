@@ -143,6 +143,7 @@ void TextureStageOptions::Check() const {
   require(resample_every >= 1, "resample_every: must be at least 1");
   require(detail_levels >= -1 && detail_levels <= 4, "detail_levels: must be in [-1, 4]");
   require(snapshot_every >= 0, "snapshot_every: must be at least 0");
+  if (!precision.empty()) parse_precision(precision);
 }
 
 nlohmann::json texture_options_json(const TextureStageOptions& o) {
@@ -223,6 +224,16 @@ std::string resolve_feature_net(const std::string& feature_net) {
   return "centernet";
 }
 
+namespace {
+
+Precision resolve_precision(const std::string& precision) {
+  if (!precision.empty()) return parse_precision(precision);
+  const char* env = std::getenv("PORTRAIT3D_TEXTURE_PRECISION");
+  return parse_precision(env && *env ? env : "auto");
+}
+
+}  // namespace
+
 TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& content_texture,
                                      const cv::Mat& style_image, const Landmarks68& style_landmarks,
                                      const TextureStageOptions& options,
@@ -275,6 +286,8 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   s.resample_every = options.resample_every;
   s.content_weight = kContentScale * options.content_weight;
   s.style_weight = kStyleScale * options.style_weight;
+  s.precision = resolve_precision(options.precision);
+  result.precision = precision_name(s.precision);
   s.seed = options.seed;
   result.texels_per_pixel = texels_per_pixel(views[0], t);
   result.detail_levels =

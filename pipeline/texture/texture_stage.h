@@ -43,13 +43,18 @@ struct TextureStageOptions {
   // style distance 0.238 against 0.318 and identity cosine 0.665 against 0.645; mobilenet_v2 and
   // every +softmax fell far behind (README, "The feature network").
   std::string feature_net;
+  // Number format of the loss's matrix products (strotss.h): "auto", "float32" or "bfloat16";
+  // "" = $PORTRAIT3D_TEXTURE_PRECISION when set, else "auto". auto (bfloat16 on this workplace's
+  // CPUs) is the default by `portrait3d eval` and deploy/bench_speed.sh (README, "Presets, speed
+  // and quality"); float32 is the earlier path, kept for comparison.
+  std::string precision;
 
   // Throws p3d::Error(kInvalidArgument) naming the first bad field.
   void Check() const;
 };
 
-// The options as result files record them (every field but the seed and the network, which
-// the records give resolved).
+// The options as result files record them (every field but the seed, the network and the
+// precision, which the records give resolved).
 nlohmann::json texture_options_json(const TextureStageOptions& options);
 
 // "fast", "default", "high"; throws p3d::Error(kInvalidArgument) for another name.
@@ -77,6 +82,7 @@ struct OptimizeTimings {
 struct TextureStageResult {
   cv::Mat texture;              // CV_8UC3 BGR, texture_size square
   std::string feature_net;      // the network used, e.g. "centernet"
+  std::string precision;        // the loss's products as run: "float32" or "bfloat16"
   int detail_levels = 0;        // as resolved from the options
   double texels_per_pixel = 0;  // of the frontal view (texture_lookup.h)
   double view_seconds = 0;      // rasterising the view bank

@@ -8,7 +8,10 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <tuple>
 #include <vector>
+
+#include "proto/error.h"
 
 namespace p3d::texture {
 namespace {
@@ -181,6 +184,40 @@ TEST_F(StrotssTerms, TotalWeighsTheTerms) {
         (cw + 2.0);
     EXPECT_NEAR(t.total.item<double>(), expected, 1e-4) << "content weight " << cw;
   }
+}
+
+TEST(Precision, BFloat16ProductsKeepEveryTermWithinAPercentOfFloat32) {
+  // Hypercolumn-like sets (non-negative, a thousand channels) as the texture stage has them.
+  torch::manual_seed(3);
+  const torch::Tensor out = torch::randn({256, 1024}).relu();
+  const torch::Tensor content = torch::randn({256, 1024}).relu();
+  const StyleTarget style = make_style_target(torch::randn({512, 1024}).relu());
+  const auto f32 = strotss_loss(out, content, style, 2.0, 2.0, Precision::kFloat32);
+  const auto bf16 = strotss_loss(out, content, style, 2.0, 2.0, Precision::kBFloat16);
+  for (const auto& [name, a, b] :
+       {std::tuple{"content", f32.content, bf16.content},
+        std::tuple{"style", f32.style, bf16.style}, std::tuple{"moment", f32.moment, bf16.moment},
+        std::tuple{"total", f32.total, bf16.total}}) {
+    EXPECT_NEAR(b.item<double>(), a.item<double>(), 0.01 * std::abs(a.item<double>())) << name;
+    EXPECT_NE(b.item<double>(), a.item<double>()) << name << ": not computed in bfloat16";
+  }
+  // Gradients point the same way.
+  const torch::Tensor x32 = out.clone().requires_grad_(true),
+                      x16 = out.clone().requires_grad_(true);
+  strotss_loss(x32, content, style, 2.0, 2.0, Precision::kFloat32).total.backward();
+  strotss_loss(x16, content, style, 2.0, 2.0, Precision::kBFloat16).total.backward();
+  const double cosine = (x32.grad() * x16.grad()).sum().item<double>() /
+                        (x32.grad().norm() * x16.grad().norm()).item<double>();
+  EXPECT_GT(cosine, 0.99);
+}
+
+TEST(Precision, NamesParseAndAutoFollowsTheCpu) {
+  EXPECT_EQ(parse_precision("float32"), Precision::kFloat32);
+  EXPECT_EQ(parse_precision("bfloat16"), Precision::kBFloat16);
+  EXPECT_EQ(parse_precision("auto"),
+            __builtin_cpu_supports("avx512bf16") ? Precision::kBFloat16 : Precision::kFloat32);
+  EXPECT_STREQ(precision_name(Precision::kBFloat16), "bfloat16");
+  EXPECT_THROW(parse_precision("fp16"), Error);
 }
 
 TEST(Hypercolumns, BilinearAtPixelCentresOfEveryLayer) {

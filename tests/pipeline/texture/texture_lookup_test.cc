@@ -106,5 +106,33 @@ TEST(TextureLookup, FlatViewIsTheTextureMapOverTheUvChart) {
   EXPECT_EQ(out.slice(3, size / 2).abs().max().item<float>(), 0.0f);
 }
 
+TEST(TextureLookup, LookupOfAnUpsampledImageIsTheLookupOfTheImage) {
+  // The optimiser looks the coarse part of the texture up directly instead of upsampling it
+  // first (texture_optimizer.cc): the two agree up to the kinks between coarse texels, which
+  // white noise has most of (measured: mean 2.4 % of its deviation, at most 0.13).
+  torch::manual_seed(5);
+  const torch::Tensor coarse = torch::rand({1, 3, 16, 16});
+  const torch::Tensor fine =
+      torch::nn::functional::interpolate(coarse, torch::nn::functional::InterpolateFuncOptions()
+                                                     .size(std::vector<int64_t>{64, 64})
+                                                     .mode(torch::kBilinear)
+                                                     .align_corners(false));
+  cv::Mat uv(40, 40, CV_32FC2), coverage(40, 40, CV_32F, cv::Scalar(1.0f));
+  cv::RNG rng(7);
+  rng.fill(uv, cv::RNG::UNIFORM, 0.05, 0.95);
+  const ViewSampler view = make_view_sampler(uv, coverage);
+  const torch::Tensor a = lookup(coarse, view), b = lookup(fine, view);
+  EXPECT_LT((a - b).abs().mean().item<double>(), 0.035 * coarse.std().item<double>());
+  EXPECT_LT((a - b).abs().max().item<double>(), 0.2);
+  // Misaligned by half a coarse texel, the lookups would differ by far more.
+  const torch::Tensor shifted = lookup(torch::roll(fine, {2}, {3}), view);
+  EXPECT_GT((a - shifted).abs().mean().item<double>(), 0.1 * coarse.std().item<double>());
+  // composite puts the background where the mesh is missing.
+  const torch::Tensor bg = torch::tensor({0.25f, 0.5f, 0.75f});
+  ViewSampler half = view;
+  half.coverage = torch::zeros_like(view.coverage);
+  EXPECT_LT((composite(a, half, bg) - bg.view({1, 3, 1, 1})).abs().max().item<double>(), 1e-6);
+}
+
 }  // namespace
 }  // namespace p3d::texture
