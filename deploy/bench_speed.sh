@@ -61,14 +61,14 @@ for (const side of ['old', 'new']) {
   }
 }
 console.log(`old = ${sha.slice(0, 12)}, new = this tree; wall seconds of each job, ${rounds} rounds alternating`);
-console.log('pair'.padEnd(50) + 'old runs'.padEnd(24) + 'new runs'.padEnd(24) + 'old_med new_med  ratio');
+console.log('pair'.padEnd(54) + 'old runs'.padEnd(24) + 'new runs'.padEnd(24) + 'old_med new_med  ratio');
 const ratios = [];
 for (const pair of Object.keys(seconds.new)) {
   const o = seconds.old[pair], n = seconds.new[pair];
   const ratio = median(o) / median(n);
   ratios.push(ratio);
   const runs = (xs) => xs.map((x) => x.toFixed(1)).join(' ');
-  console.log(pair.padEnd(50) + runs(o).padEnd(24) + runs(n).padEnd(24) +
+  console.log(pair.padEnd(54) + runs(o).padEnd(24) + runs(n).padEnd(24) +
               `${median(o).toFixed(1).padStart(7)} ${median(n).toFixed(1).padStart(7)} ${ratio.toFixed(2).padStart(6)}`);
 }
 console.log(`smallest ratio ${Math.min(...ratios).toFixed(2)}, largest new median ${Math.max(...Object.values(seconds.new).map(median)).toFixed(1)} s`);

@@ -17,6 +17,8 @@ foreach(line ${asset_lines})
 endforeach()
 configure_file(asset_table.cc.in ${CMAKE_CURRENT_BINARY_DIR}/asset_table.cc @ONLY)
 
+# OpenSSL's libcrypto: SHA-256 of the model files each job verifies (sha256.cc).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 add_library(p3d_core
   assets.cc
   comma_list.cc
@@ -30,4 +32,4 @@ add_library(p3d_core
 target_include_directories(p3d_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_core
   PUBLIC p3d_proto ${OpenCV_LIBS} spdlog::spdlog
-  PRIVATE torch)
+  PRIVATE torch OpenSSL::Crypto)

@@ -26,6 +26,11 @@ void setup_process(const ProcessOptions& options) {
   // expensive on these VMs: keep freed memory in the process instead.
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  // One arena for every thread: a thread's own arena grows in 64 MiB heaps that it unmaps as
+  // they empty, so a server worker page-faulted its tensors back in every iteration (a default
+  // job 30-40 % slower than `stylize`, which runs on the main thread; server/bench/
+  // service_speed.sh). Torch allocates few, large blocks: the shared lock costs nothing here.
+  mallopt(M_ARENA_MAX, 1);
   // libtorch starts with one thread here; oneDNN convolutions are 9-15x faster than without.
   set_compute_threads(options.threads);
   at::globalContext().setUserEnabledMkldnn(true);

@@ -1,5 +1,5 @@
 #pragma once
-// SHA-256 (FIPS 180-4) of files and byte strings, for asset verification and ETags.
+// SHA-256 of files and byte strings (OpenSSL's libcrypto), for asset verification and ETags.
 
 #include <filesystem>
 #include <string>
