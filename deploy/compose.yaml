@@ -52,8 +52,10 @@ services:
       postgres:
         condition: service_healthy
     # The image's HEALTHCHECK probes /healthz (alive); Compose's "healthy" here means ready.
+    # CMD-SHELL, not CMD: podman-compose 1.0.3 joins a CMD list into one `sh -c` script, which
+    # then ran bash's /dev/tcp redirection in sh and always failed.
     healthcheck:
-      test: ["CMD", "bash", "-c", "exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /readyz HTTP/1.0\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 '"]
+      test: ["CMD-SHELL", "bash -c \"exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /readyz HTTP/1.0\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 '\""]
       interval: 15s
       timeout: 5s
       retries: 3
@@ -94,9 +96,11 @@ services:
     depends_on:
       postgres:
         condition: service_healthy
-    # Overrides the image's HEALTHCHECK, which probes the API port 8080 a worker does not open.
+    # Probes readiness (the image's HEALTHCHECK only liveness) on the worker's health port, as
+    # its environment sets it (an override may move it; 8081 when unset, the image's default).
+    # CMD-SHELL as the API's.
     healthcheck:
-      test: ["CMD", "bash", "-c", "exec 3<>/dev/tcp/127.0.0.1/8081 && printf 'GET /readyz HTTP/1.0\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 '"]
+      test: ["CMD-SHELL", "bash -c \"exec 3<>/dev/tcp/127.0.0.1/$${PORTRAIT3D_HEALTH_PORT:-8081} && printf 'GET /readyz HTTP/1.0\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 '\""]
       interval: 15s
       timeout: 5s
       retries: 3

@@ -23,7 +23,6 @@ with_compose=1
 for arg in "$@"; do
   case "$arg" in
     --no-compose) with_compose=0 ;;
-    --base-only) ;;
     *) die "unknown argument $arg (usage: deploy/container_test.sh [--no-compose])" ;;
   esac
 done
@@ -116,4 +115,292 @@ SRC
 timed base_s make_base_image
 log "base image: ${base_s} s, $(podman image inspect --format '{{.Size}}' debian:12) bytes"
 
-if [ "${1:-}" = --base-only ]; then exit 0; fi
+image=portrait3d:latest
+photos=$P3D_CACHE_DIR/test-photos
+work=$(mktemp -d /tmp/p3d-container-test.XXXXXX)
+pg_password=$(od -An -tx1 -N12 /dev/urandom | tr -d ' \n')
+failures=0
+results=()
+pass() { results+=("PASS  $*"); log "PASS: $*"; }
+fail() { results+=("FAIL  $*"); log "FAIL: $*"; failures=$((failures + 1)); }
+# check TEXT CMD...: PASS or FAIL by CMD's status.
+check() { local text=$1; shift; if "$@"; then pass "$text"; else fail "$text"; fi; }
+
+containers=(p3d-ct-serve p3d-ct-pg p3d-ct-api p3d-ct-worker)
+compose() {
+  podman-compose --podman-path "$work/podman-host-net" -p portrait3d \
+    -f "$P3D_ROOT/deploy/compose.yaml" -f "$P3D_ROOT/deploy/compose.host-network.yaml" "$@"
+}
+cleanup() {
+  set +e
+  podman rm -f -t 0 -v "${containers[@]}" >/dev/null 2>&1
+  podman volume rm -f p3d-ct-data >/dev/null 2>&1
+  if [ $with_compose -eq 1 ] && [ -x "$work/podman-host-net" ]; then
+    compose down -v -t 0 >"$work/compose-down.log" 2>&1
+    podman network rm -f portrait3d_default >/dev/null 2>&1
+  fi
+  rm -rf "$work"
+}
+trap cleanup EXIT
+
+for port in 8080 8081 8082 5432 15432 18080; do
+  (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && die "port $port on 127.0.0.1 is in use"
+done
+
+# --- The image ----------------------------------------------------------------------------
+log "building $image from the Dockerfile (podman build --pull=never; about 30 min on 2 cores uncached)"
+build() {
+  podman build --pull=never --network host -t "$image" -f "$P3D_ROOT/Dockerfile" "$P3D_ROOT" \
+    >"$work/build.log" 2>&1 || { tail -n 40 "$work/build.log" >&2; die "podman build failed"; }
+}
+timed build_s build
+image_bytes=$(podman image inspect --format '{{.Size}}' "$image")
+log "image $image: built in ${build_s} s ($(grep -c -- '--> Using cache' "$work/build.log") steps from the cache), $image_bytes bytes ($((image_bytes / 1000000)) MB)"
+log "postgres:15 stand-in from debian:12 + Debian's postgresql-15 (deploy/postgres-standin): the official image cannot be pulled here"
+build_pg() {
+  podman build --pull=never --network host -t postgres:15 "$P3D_ROOT/deploy/postgres-standin" \
+    >"$work/build-pg.log" 2>&1 || { tail -n 40 "$work/build-pg.log" >&2; die "postgres stand-in build failed"; }
+}
+timed pg_build_s build_pg
+log "postgres:15 stand-in: ${pg_build_s} s, $(podman image inspect --format '{{.Size}}' postgres:15) bytes"
+
+# --- HTTP helpers (all to 127.0.0.1) ------------------------------------------------------
+json() { python3 -c 'import json,sys; v=json.load(sys.stdin)
+for k in sys.argv[1].split("."): v=v[k]
+print(json.dumps(v) if isinstance(v,(dict,list)) else v)' "$1"; }
+http_status() { curl -s -o /dev/null -w '%{http_code}' --max-time 5 "$1" || true; }
+wait_status() {  # wait_status URL STATUS SECONDS
+  local end=$((SECONDS + $3))
+  while [ $SECONDS -lt $end ]; do
+    [ "$(http_status "$1")" = "$2" ] && return 0
+    sleep 1
+  done
+  return 1
+}
+submit() {  # submit PORT: a fast job of two real photos; prints its id
+  curl -s --max-time 60 -F "content=@$photos/grace_hopper.jpg" -F "style=@$photos/astronaut.png" \
+    -F 'params={"preset": "fast", "seed": 1};type=application/json' \
+    "http://127.0.0.1:$1/v1/jobs" | json id
+}
+job() { curl -s --max-time 10 "http://127.0.0.1:$1/v1/jobs/$2"; }
+wait_job() {  # wait_job PORT ID SECONDS CONDITION: polls until the python CONDITION on j holds
+  local end=$((SECONDS + $3)) body
+  while [ $SECONDS -lt $end ]; do
+    body=$(job "$1" "$2" || true)
+    if [ -n "$body" ] && printf '%s' "$body" |
+      python3 -c "import json,sys; j=json.load(sys.stdin); sys.exit(0 if ($4) else 1)" 2>/dev/null; then
+      printf '%s' "$body" >"$work/job-$2.json"
+      return 0
+    fi
+    sleep 1
+  done
+  printf '%s' "$body" >"$work/job-$2.json"
+  return 1
+}
+ended='j["state"] in ("succeeded", "failed", "canceled")'
+job_summary() { python3 -c 'import json,sys; j=json.load(open(sys.argv[1]))
+e=j.get("error") or {}
+print("state %s, attempts %s, stage_seconds %s%s" % (j["state"], j["attempts"],
+  {k: round(v, 1) for k, v in j["stage_seconds"].items()}, (", error " + e["code"]) if e else ""))' "$work/job-$1.json"; }
+validate_glb() {  # validate_glb PORT ID: downloads model.glb and runs the Khronos validator on it
+  curl -s --max-time 60 -o "$work/$2.glb" "http://127.0.0.1:$1/v1/jobs/$2/artifacts/model.glb" &&
+    node "$P3D_ROOT/tests/node/gltf_validate.mjs" "$work/$2.glb" >"$work/$2.validate" 2>&1
+  local status=$?
+  log "gltf-validator: $(cat "$work/$2.validate" 2>/dev/null | cut -c1-300)"
+  return $status
+}
+healthy() {  # healthy CONTAINER: the container's health check command passes now
+  local out
+  out=$(podman healthcheck run "$1" 2>&1)
+  local status=$?
+  log "podman healthcheck run $1: status $status ${out:+($out)}"
+  return $status
+}
+
+# --- serve: unprivileged, data volume, HEALTHCHECK, a real job, the SIGTERM drain ------------
+log "serve: podman run --network host -v p3d-ct-data:/var/lib/portrait3d/data $image"
+podman run -d --name p3d-ct-serve --network host -v p3d-ct-data:/var/lib/portrait3d/data \
+  "$image" >/dev/null
+check "serve is ready on the published port 8080 (GET /readyz 200)" \
+  wait_status http://127.0.0.1:8080/readyz 200 300
+uid=$(podman exec p3d-ct-serve id -u)
+pid1_uids=$(podman exec p3d-ct-serve awk '/^Uid:/ {print $2, $3, $4, $5}' /proc/1/status)
+log "serve: id -u in the container: $uid; /proc/1/status Uid (real, effective, saved, fs): $pid1_uids"
+check "serve runs as the unprivileged user uid 10001 (exec and PID 1)" \
+  test "$uid:$pid1_uids" = "10001:10001 10001 10001 10001"
+volume_dir=$(podman volume inspect --format '{{.Mountpoint}}' p3d-ct-data)
+check "the data volume is mounted on PORTRAIT3D_DATA_DIR" test "$(podman inspect --format \
+  '{{range .Mounts}}{{if eq .Name "p3d-ct-data"}}{{.Destination}}{{end}}{{end}}' p3d-ct-serve)" = \
+  /var/lib/portrait3d/data
+check "podman healthcheck run (the image's HEALTHCHECK) passes on serve" healthy p3d-ct-serve
+
+id1=$(submit 8080)
+log "serve: fast job $id1 submitted"
+timed job1_s wait_job 8080 "$id1" 900 "$ended" || true
+log "serve: job $id1 after ${job1_s} s: $(job_summary "$id1")"
+check "a fast job through port 8080 succeeds" \
+  test "$(json state <"$work/job-$id1.json")" = succeeded
+check "its model.glb validates (Khronos glTF validator, tests/node)" validate_glb 8080 "$id1"
+files=$(find "$volume_dir" -type f | wc -l)
+owners=$(find "$volume_dir" -mindepth 1 -printf '%u\n' | sort -u | tr '\n' ' ')
+log "serve: data volume $volume_dir: $files files, owned by uid/user: $owners"
+check "the jobs and their files are in the data volume, owned by the image's user" \
+  test -n "$(find "$volume_dir" -name 'model.glb' -print -quit)" -a "$owners" = "portrait3d "
+
+# SIGTERM drain (server/README.md): new jobs get 503, running ones PORTRAIT3D_SHUTDOWN_GRACE (8 s
+# in the image) and are then requeued without using up an attempt; exit status 0, within podman
+# stop's 10 s, so nothing is killed; the requeued job runs at the next start.
+id2=$(submit 8080)
+wait_job 8080 "$id2" 300 'j["state"] == "running"' || true
+log "serve: job $id2 running (stage $(json stage <"$work/job-$id2.json")); podman stop (SIGTERM, 10 s to SIGKILL)"
+stop_start=$SECONDS
+podman stop p3d-ct-serve >/dev/null 2>&1 &
+stop_pid=$!
+sleep 2
+during=$(curl -s -o /dev/null -w '%{http_code}' --max-time 5 -F "content=@$photos/grace_hopper.jpg" \
+  -F "style=@$photos/astronaut.png" http://127.0.0.1:8080/v1/jobs || true)
+wait $stop_pid || true
+stop_s=$((SECONDS - stop_start))
+exit_code=$(podman inspect --format '{{.State.ExitCode}}' p3d-ct-serve)
+podman logs p3d-ct-serve >"$work/serve.log" 2>&1
+log "serve: stopped after ${stop_s} s, exit status $exit_code; a POST while draining got $during"
+grep -E 'received|shutting down|grace period|requeued by shutdown|"stopped"' "$work/serve.log" |
+  sed 's/^/[container]   log: /' >&2 || true
+check "SIGTERM: a POST while draining gets 503" test "$during" = 503
+check "SIGTERM: the running job is requeued after the grace period" \
+  grep -q 'job requeued by shutdown' "$work/serve.log"
+check "SIGTERM: exit status 0 within podman stop's 10 s (not killed)" \
+  test "$exit_code" = 0 -a "$stop_s" -lt 10
+podman start p3d-ct-serve >/dev/null
+wait_status http://127.0.0.1:8080/readyz 200 300 || true
+timed job2_s wait_job 8080 "$id2" 900 "$ended" || true
+log "serve: after the restart, job $id2 after ${job2_s} s: $(job_summary "$id2")"
+check "the requeued job succeeds after the restart, attempts 1 (the cut-short one not counted)" \
+  test "$(json state <"$work/job-$id2.json") $(json attempts <"$work/job-$id2.json")" = "succeeded 1"
+podman rm -f -t 0 p3d-ct-serve >/dev/null
+podman volume rm -f p3d-ct-data >/dev/null
+
+# --- worker: the same image on a PostgreSQL store ------------------------------------------
+log "worker: the postgres:15 stand-in on 127.0.0.1:15432, an API replica (serve --workers 0) on 18080, a worker (health 8081)"
+podman run -d --name p3d-ct-pg --network host -e PGPORT=15432 -e POSTGRES_USER=portrait3d \
+  -e POSTGRES_PASSWORD="$pg_password" -e POSTGRES_DB=portrait3d postgres:15 >/dev/null
+pg_ready() {
+  local end=$((SECONDS + 120))
+  while [ $SECONDS -lt $end ]; do
+    podman exec "$1" pg_isready -q -U portrait3d -d portrait3d 2>/dev/null && return 0
+    sleep 1
+  done
+  return 1
+}
+check "the postgres:15 stand-in accepts connections (pg_isready)" pg_ready p3d-ct-pg
+store="postgresql://portrait3d:$pg_password@127.0.0.1:15432/portrait3d"
+podman run -d --name p3d-ct-worker --network host -e PORTRAIT3D_STORE="$store" \
+  -e PORTRAIT3D_WORKERS=1 -e PORTRAIT3D_WORKER_THREADS=2 "$image" worker >/dev/null
+podman run -d --name p3d-ct-api --network host -e PORTRAIT3D_STORE="$store" -e PORTRAIT3D_PORT=18080 \
+  "$image" serve --workers 0 >/dev/null
+check "worker is ready (GET :8081/readyz 200)" wait_status http://127.0.0.1:8081/readyz 200 300
+check "podman healthcheck run (the image's HEALTHCHECK) passes on worker" healthy p3d-ct-worker
+wait_status http://127.0.0.1:18080/readyz 200 120 || true
+id3=$(submit 18080)
+timed job3_s wait_job 18080 "$id3" 900 "$ended" || true
+log "worker: job $id3 after ${job3_s} s: $(job_summary "$id3")"
+check "a fast job through the API replica succeeds, run by the worker container" \
+  test "$(json state <"$work/job-$id3.json")" = succeeded -a \
+  -n "$(podman logs p3d-ct-worker 2>&1 | grep "$id3" | head -n 1)"
+check "its model.glb validates" validate_glb 18080 "$id3"
+podman stop p3d-ct-worker >/dev/null
+check "worker: SIGTERM exits with status 0" \
+  test "$(podman inspect --format '{{.State.ExitCode}}' p3d-ct-worker)" = 0
+podman rm -f -t 0 -v p3d-ct-api p3d-ct-worker p3d-ct-pg >/dev/null
+
+# --- Compose: deploy/compose.yaml with podman-compose on the host's network ----------------
+if [ $with_compose -eq 1 ]; then
+  # podman-compose 1.0.3 gives every container `--net <project>_default --network-alias
+  # <service>`, network_mode: host or not, and podman refuses that next to --network host
+  # ("cannot set multiple networks without bridge network mode"). This podman in front of the
+  # real one drops those two options from host-network containers, and answers that the default
+  # network exists so that no bridge network is made; everything else goes through unchanged.
+  cat >"$work/podman-host-net" <<'WRAP'
+#!/bin/bash
+if [ "${1:-}" = network ] && [ "${2:-}" = exists ] && [[ "${3:-}" == *_default ]]; then exit 0; fi
+host=0 prev=
+for a in "$@"; do [ "$prev" = --network ] && [ "$a" = host ] && host=1; prev=$a; done
+[ $host -eq 1 ] || exec podman "$@"
+args=() skip=0
+for a in "$@"; do
+  if [ $skip -eq 1 ]; then skip=0; continue; fi
+  case $a in --net | --network-alias) skip=1 ;; *) args+=("$a") ;; esac
+done
+exec podman "${args[@]}"
+WRAP
+  chmod +x "$work/podman-host-net"
+  export PORTRAIT3D_DB_PASSWORD=$pg_password
+  # podman-compose 1.0.3 starts services in dependency order but does not wait for
+  # `condition: service_healthy`: PostgreSQL is started and waited for first.
+  log "compose: podman-compose -p portrait3d -f deploy/compose.yaml -f deploy/compose.host-network.yaml up -d"
+  compose up -d postgres >"$work/compose-up.log" 2>&1 || { cat "$work/compose-up.log" >&2; die "compose up postgres failed"; }
+  check "compose: postgres is ready" pg_ready portrait3d_postgres_1
+  compose up -d >>"$work/compose-up.log" 2>&1 || { cat "$work/compose-up.log" >&2; die "compose up failed"; }
+  podman ps --format '{{.Names}}\t{{.Image}}\t{{.Command}}\t{{.Status}}' --filter label=io.podman.compose.project=portrait3d |
+    sed 's/^/[container]   /' >&2
+  check "compose: the API is ready on 127.0.0.1:8080" wait_status http://127.0.0.1:8080/readyz 200 300
+  check "compose: worker is ready (8081)" wait_status http://127.0.0.1:8081/readyz 200 300
+  check "compose: worker-2 is ready (8082)" wait_status http://127.0.0.1:8082/readyz 200 300
+  for c in portrait3d_postgres_1 portrait3d_api_1 portrait3d_worker_1 portrait3d_worker-2_1; do
+    check "compose: the health check of $c passes" healthy "$c"
+  done
+  ran_on() {  # ran_on ID: the worker containers whose log names the job
+    for c in portrait3d_worker_1 portrait3d_worker-2_1; do
+      podman logs "$c" 2>&1 | grep -q "$1" && printf '%s ' "$c"
+    done
+    return 0
+  }
+  id4=$(submit 8080)
+  timed job4_s wait_job 8080 "$id4" 900 "$ended" || true
+  log "compose: job $id4 after ${job4_s} s on $(ran_on "$id4"): $(job_summary "$id4")"
+  check "compose: a job through the API completes on a worker" \
+    test "$(json state <"$work/job-$id4.json")" = succeeded -a -n "$(ran_on "$id4")"
+  check "compose: its model.glb validates" validate_glb 8080 "$id4"
+
+  # A worker killed mid-job: SIGKILL to the container's process from the host, as the kernel's
+  # OOM killer or a crash would end it (`podman kill` counts as a stop by the user in podman
+  # 4.3, after which no restart policy applies). Its lease lapses (15 s), a process requeues
+  # the job with the attempt counted, the restart policy brings the container back, and the
+  # job completes on a worker with attempts 2.
+  id5=$(submit 8080)
+  wait_job 8080 "$id5" 300 'j["state"] == "running" and j["stage"] != ""' || true
+  victim=
+  for _ in $(seq 30); do
+    victim=$(ran_on "$id5" | awk '{print $1}')
+    [ -n "$victim" ] && break
+    sleep 1
+  done
+  [ -n "$victim" ] || die "compose: no worker's log names job $id5"
+  restarts_before=$(podman inspect --format '{{.RestartCount}}' "$victim")
+  log "compose: job $id5 running on $victim (stage $(json stage <"$work/job-$id5.json")); kill -9 of its process"
+  kill -9 "$(podman inspect --format '{{.State.Pid}}' "$victim")"
+  kill_time=$SECONDS
+  timed job5_s wait_job 8080 "$id5" 900 "$ended" || true
+  log "compose: job $id5 ended $((SECONDS - kill_time)) s after the kill, on $(ran_on "$id5"): $(job_summary "$id5")"
+  restarted() {
+    local end=$((SECONDS + 60))
+    while [ $SECONDS -lt $end ]; do
+      [ "$(podman inspect --format '{{.State.Running}}' "$victim")" = true ] &&
+        [ "$(podman inspect --format '{{.RestartCount}}' "$victim")" -gt "$restarts_before" ] && return 0
+      sleep 1
+    done
+    return 1
+  }
+  check "compose: the killed worker container is restarted (restart: unless-stopped)" restarted
+  log "compose: $victim: running $(podman inspect --format '{{.State.Running}}, restarts {{.RestartCount}}, started {{.State.StartedAt}}' "$victim")"
+  check "compose: the job of the killed worker completes with attempts 2" \
+    test "$(json state <"$work/job-$id5.json") $(json attempts <"$work/job-$id5.json")" = "succeeded 2"
+  check "compose: its model.glb validates" validate_glb 8080 "$id5"
+  compose down -v >"$work/compose-down.log" 2>&1 || cat "$work/compose-down.log" >&2
+fi
+
+log "figures: base image ${base_s} s; image build ${build_s} s; image $image_bytes bytes; postgres:15 stand-in ${pg_build_s} s"
+log "results:"
+printf '[container]   %s\n' "${results[@]}" >&2
+[ $failures -eq 0 ] || die "$failures check(s) failed"
+log "all ${#results[@]} checks passed"
