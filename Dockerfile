@@ -3,8 +3,8 @@
 # machine cannot drift apart. The final stage, the image, holds only what runs: the runtime
 # packages of the libraries the binary links (deploy/runtime-packages.txt), the binary, the web
 # app, the model assets and the translation model; no compiler, -dev packages, Node.js or
-# sources. No Docker engine runs on the project's machines: tests/server/dockerfile_test.cc and
-# tests/node/deploy_manifests_check.mjs check this file statically.
+# sources. tests/server/dockerfile_test.cc and tests/node/deploy_manifests_check.mjs check this
+# file statically; deploy/container_test.sh builds it with podman and runs the image.
 FROM debian:12 AS build
 
 ENV DEBIAN_FRONTEND=noninteractive
@@ -18,14 +18,22 @@ RUN deploy/install_packages.sh deploy/packages.txt && rm -rf /var/lib/apt/lists/
 # Model assets and the build: the whole set-up, as on a fresh machine.
 COPY . .
 RUN deploy/setup.sh && rm -rf .deps/npm
+# The binary without its symbol table: Release builds carry no debug information and nothing
+# symbolises backtraces, so it only took room in the image.
+RUN strip --strip-unneeded build/portrait3d
 
 FROM debian:12
 
 WORKDIR /opt/portrait3d
 
 # Runtime packages only, in their own layer as above; the list and the script are dropped after.
+# dpkg leaves out their documentation (but the copyright files), manual pages and translations:
+# nothing in a service reads them.
 COPY deploy/common.sh deploy/install_packages.sh deploy/runtime-packages.txt deploy/
-RUN deploy/install_packages.sh --no-node deploy/runtime-packages.txt \
+RUN printf '%s\n' 'path-exclude=/usr/share/doc/*' 'path-include=/usr/share/doc/*/copyright' \
+      'path-exclude=/usr/share/man/*' 'path-exclude=/usr/share/info/*' \
+      'path-exclude=/usr/share/locale/*' >/etc/dpkg/dpkg.cfg.d/portrait3d-excludes \
+ && deploy/install_packages.sh --no-node deploy/runtime-packages.txt \
  && rm -rf deploy /var/lib/apt/lists/*
 
 # Where the binary looks for them (pipeline/core/assets.cc install_dir): web/ beside it, models/

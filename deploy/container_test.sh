@@ -11,19 +11,24 @@
 # with host networking (bridge networks use private-range addresses).
 #
 # Idempotent: installs what it needs, keeps the base images and podman's layer cache between
-# runs. Runs as root (podman is configured here for root, see below). Ports 18080-18083 and
-# 15432 on 127.0.0.1, and 8080 and 8081-8082 for Compose, must be free.
-# Usage: deploy/container_test.sh [--no-compose]
+# runs. Runs as root (podman is configured here for root, see below). Ports 8080-8082, 5432,
+# 15432 and 18080 on 127.0.0.1 must be free.
+# Usage: deploy/container_test.sh [--no-compose | --quick]
+#   --no-compose  everything but the Compose part
+#   --quick       what CI runs (minutes, not the ~45 of the whole): the base image, the
+#                 postgres:15 stand-in and its contract, and the containers podman-compose makes
+#                 of the Compose files (dry run); the project's image is not built
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
 log() { printf '[container] %s\n' "$*" >&2; }
 die() { printf '[container] error: %s\n' "$*" >&2; exit 1; }
 
-with_compose=1
+with_compose=1 quick=0
 for arg in "$@"; do
   case "$arg" in
     --no-compose) with_compose=0 ;;
-    *) die "unknown argument $arg (usage: deploy/container_test.sh [--no-compose])" ;;
+    --quick) quick=1 ;;
+    *) die "unknown argument $arg (usage: deploy/container_test.sh [--no-compose | --quick])" ;;
   esac
 done
 [ "$(id -u)" -eq 0 ] || die "run as root (podman's storage and networking are set up for root)"
@@ -82,10 +87,15 @@ timed() {  # timed VAR CMD...: runs CMD, puts its seconds in VAR
 
 make_base_image() {
   if podman image exists debian:12; then
-    log "base image debian:12: present"
+    local made
+    made=$(podman image inspect --format '{{index .Labels "org.portrait3d.made-seconds"}}' debian:12)
+    case $made in
+      '' | '<no value>') log "base image debian:12: present" ;;
+      *) log "base image debian:12: present (made in $made s by debootstrap and import)" ;;
+    esac
     return
   fi
-  local mirror security rootfs
+  local mirror security rootfs start=$SECONDS
   mirror=$(debian_mirror)
   security=$(security_mirror)
   rootfs=$(mktemp -d /tmp/p3d-rootfs.XXXXXX)
@@ -109,7 +119,9 @@ Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
 SRC
   # What the official image also leaves out: package caches and lists.
   rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/lib/apt/lists/* "$rootfs.log"
-  tar -C "$rootfs" -c . | podman import --change 'CMD ["bash"]' - debian:12 >/dev/null
+  # The label keeps the time it took, for runs that find the image made.
+  tar -C "$rootfs" -c . | podman import --change 'CMD ["bash"]' \
+    --change "LABEL org.portrait3d.made-seconds=$((SECONDS - start))" - debian:12 >/dev/null
   rm -rf "$rootfs"
 }
 timed base_s make_base_image
@@ -147,6 +159,94 @@ for port in 8080 8081 8082 5432 15432 18080; do
   (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && die "port $port on 127.0.0.1 is in use"
 done
 
+# --- The postgres:15 stand-in and its contract ----------------------------------------------
+log "postgres:15 stand-in from debian:12 + Debian's postgresql-15 (deploy/postgres-standin): the official image cannot be pulled here"
+build_pg() {
+  podman build --pull=never --network host -t postgres:15 "$P3D_ROOT/deploy/postgres-standin" \
+    >"$work/build-pg.log" 2>&1 || { tail -n 40 "$work/build-pg.log" >&2; die "postgres stand-in build failed"; }
+}
+timed pg_build_s build_pg
+log "postgres:15 stand-in: ${pg_build_s} s, $(podman image inspect --format '{{.Size}}' postgres:15) bytes"
+pg_ready() {
+  local end=$((SECONDS + 120))
+  while [ $SECONDS -lt $end ]; do
+    podman exec "$1" pg_isready -q -U portrait3d -d portrait3d 2>/dev/null && return 0
+    sleep 1
+  done
+  return 1
+}
+psql_ok() {  # as the official image's clients: over TCP to 127.0.0.1:15432 with the password
+  local got
+  got=$(podman exec -e PGPASSWORD="$pg_password" p3d-ct-pg psql -h 127.0.0.1 -p 15432 -U portrait3d \
+    -d portrait3d -tAc "SELECT current_user, current_database(), current_setting('data_directory')" 2>&1)
+  log "postgres:15 stand-in: $got"
+  [ "$got" = "portrait3d|portrait3d|/var/lib/postgresql/data" ]
+}
+wrong_password_refused() {
+  ! podman exec -e PGPASSWORD=wrong p3d-ct-pg psql -h 127.0.0.1 -p 15432 -U portrait3d \
+    -d portrait3d -c 'SELECT 1' >/dev/null 2>&1
+}
+podman run -d --name p3d-ct-pg --network host -e PGPORT=15432 -e POSTGRES_USER=portrait3d \
+  -e POSTGRES_PASSWORD="$pg_password" -e POSTGRES_DB=portrait3d postgres:15 >/dev/null
+check "postgres:15 stand-in: ready on 127.0.0.1:15432 (PGPORT, pg_isready)" pg_ready p3d-ct-pg
+check "postgres:15 stand-in: POSTGRES_USER, POSTGRES_DB, POSTGRES_PASSWORD over TCP; cluster in /var/lib/postgresql/data" psql_ok
+check "postgres:15 stand-in: a wrong password is refused" wrong_password_refused
+podman rm -f -t 0 -v p3d-ct-pg >/dev/null
+
+# --- Compose: the containers podman-compose makes of the files -----------------------------
+# podman-compose 1.0.3 gives every container `--net <project>_default --network-alias
+# <service>`, network_mode: host or not, and podman refuses that next to --network host
+# ("cannot set multiple networks without bridge network mode"). This podman in front of the
+# real one drops those two options from host-network containers, and answers that the default
+# network exists so that no bridge network is made; everything else goes through unchanged.
+cat >"$work/podman-host-net" <<'WRAP'
+#!/bin/bash
+if [ "${1:-}" = network ] && [ "${2:-}" = exists ] && [[ "${3:-}" == *_default ]]; then exit 0; fi
+host=0 prev=
+for a in "$@"; do [ "$prev" = --network ] && [ "$a" = host ] && host=1; prev=$a; done
+[ $host -eq 1 ] || exec podman "$@"
+args=() skip=0
+for a in "$@"; do
+  if [ $skip -eq 1 ]; then skip=0; continue; fi
+  case $a in --net | --network-alias) skip=1 ;; *) args+=("$a") ;; esac
+done
+exec podman "${args[@]}"
+WRAP
+chmod +x "$work/podman-host-net"
+export PORTRAIT3D_DB_PASSWORD=$pg_password
+if [ $with_compose -eq 1 ]; then
+  compose --dry-run up -d >"$work/compose-dry.log" 2>&1 || { cat "$work/compose-dry.log" >&2; die "podman-compose --dry-run up failed"; }
+  dry_run_ok() {  # every service on the host network, its own health port, the store on loopback
+    python3 - "$work/compose-dry.log" "$work/podman-host-net" <<'PY'
+import os, sys
+wrapper = os.path.realpath(sys.argv[2])
+lines = [l.split() for l in open(sys.argv[1]) if l.startswith(wrapper + " run ")]
+runs = {next(a[7:] for a in l if a.startswith("--name=")): " ".join(l) for l in lines}
+want = {"portrait3d_postgres_1": None, "portrait3d_api_1": None,
+        "portrait3d_worker_1": "8081", "portrait3d_worker-2_1": "8082"}
+ok = sorted(runs) == sorted(want)
+for name, port in want.items():
+    line = runs.get(name, "")
+    ok &= " --network host " in line
+    if name != "portrait3d_postgres_1":
+        ok &= "@127.0.0.1:5432/portrait3d " in line and "--healthcheck-command /bin/sh -c 'bash -c" in line
+    if port:
+        ok &= f" -e PORTRAIT3D_HEALTH_PORT={port} " in line
+    print(f"[container]   {name}: " + ("host network" if " --network host " in line else "NOT on the host network"), file=sys.stderr)
+sys.exit(0 if ok else 1)
+PY
+  }
+  check "compose: podman-compose puts postgres, api, worker and worker-2 on the host network, health ports 8081/8082, store on 127.0.0.1" dry_run_ok
+fi
+
+if [ $quick -eq 1 ]; then
+  log "results (--quick):"
+  printf '[container]   %s\n' "${results[@]}" >&2
+  [ $failures -eq 0 ] || die "$failures check(s) failed"
+  log "all ${#results[@]} checks passed"
+  exit 0
+fi
+
 # --- The image ----------------------------------------------------------------------------
 log "building $image from the Dockerfile (podman build --pull=never; about 30 min on 2 cores uncached)"
 build() {
@@ -156,13 +256,6 @@ build() {
 timed build_s build
 image_bytes=$(podman image inspect --format '{{.Size}}' "$image")
 log "image $image: built in ${build_s} s ($(grep -c -- '--> Using cache' "$work/build.log") steps from the cache), $image_bytes bytes ($((image_bytes / 1000000)) MB)"
-log "postgres:15 stand-in from debian:12 + Debian's postgresql-15 (deploy/postgres-standin): the official image cannot be pulled here"
-build_pg() {
-  podman build --pull=never --network host -t postgres:15 "$P3D_ROOT/deploy/postgres-standin" \
-    >"$work/build-pg.log" 2>&1 || { tail -n 40 "$work/build-pg.log" >&2; die "postgres stand-in build failed"; }
-}
-timed pg_build_s build_pg
-log "postgres:15 stand-in: ${pg_build_s} s, $(podman image inspect --format '{{.Size}}' postgres:15) bytes"
 
 # --- HTTP helpers (all to 127.0.0.1) ------------------------------------------------------
 json() { python3 -c 'import json,sys; v=json.load(sys.stdin)
@@ -284,15 +377,7 @@ podman volume rm -f p3d-ct-data >/dev/null
 log "worker: the postgres:15 stand-in on 127.0.0.1:15432, an API replica (serve --workers 0) on 18080, a worker (health 8081)"
 podman run -d --name p3d-ct-pg --network host -e PGPORT=15432 -e POSTGRES_USER=portrait3d \
   -e POSTGRES_PASSWORD="$pg_password" -e POSTGRES_DB=portrait3d postgres:15 >/dev/null
-pg_ready() {
-  local end=$((SECONDS + 120))
-  while [ $SECONDS -lt $end ]; do
-    podman exec "$1" pg_isready -q -U portrait3d -d portrait3d 2>/dev/null && return 0
-    sleep 1
-  done
-  return 1
-}
-check "the postgres:15 stand-in accepts connections (pg_isready)" pg_ready p3d-ct-pg
+pg_ready p3d-ct-pg || fail "worker: the postgres:15 stand-in is not ready"
 store="postgresql://portrait3d:$pg_password@127.0.0.1:15432/portrait3d"
 podman run -d --name p3d-ct-worker --network host -e PORTRAIT3D_STORE="$store" \
   -e PORTRAIT3D_WORKERS=1 -e PORTRAIT3D_WORKER_THREADS=2 "$image" worker >/dev/null
@@ -315,26 +400,6 @@ podman rm -f -t 0 -v p3d-ct-api p3d-ct-worker p3d-ct-pg >/dev/null
 
 # --- Compose: deploy/compose.yaml with podman-compose on the host's network ----------------
 if [ $with_compose -eq 1 ]; then
-  # podman-compose 1.0.3 gives every container `--net <project>_default --network-alias
-  # <service>`, network_mode: host or not, and podman refuses that next to --network host
-  # ("cannot set multiple networks without bridge network mode"). This podman in front of the
-  # real one drops those two options from host-network containers, and answers that the default
-  # network exists so that no bridge network is made; everything else goes through unchanged.
-  cat >"$work/podman-host-net" <<'WRAP'
-#!/bin/bash
-if [ "${1:-}" = network ] && [ "${2:-}" = exists ] && [[ "${3:-}" == *_default ]]; then exit 0; fi
-host=0 prev=
-for a in "$@"; do [ "$prev" = --network ] && [ "$a" = host ] && host=1; prev=$a; done
-[ $host -eq 1 ] || exec podman "$@"
-args=() skip=0
-for a in "$@"; do
-  if [ $skip -eq 1 ]; then skip=0; continue; fi
-  case $a in --net | --network-alias) skip=1 ;; *) args+=("$a") ;; esac
-done
-exec podman "${args[@]}"
-WRAP
-  chmod +x "$work/podman-host-net"
-  export PORTRAIT3D_DB_PASSWORD=$pg_password
   # podman-compose 1.0.3 starts services in dependency order but does not wait for
   # `condition: service_healthy`: PostgreSQL is started and waited for first.
   log "compose: podman-compose -p portrait3d -f deploy/compose.yaml -f deploy/compose.host-network.yaml up -d"
