@@ -15,9 +15,14 @@ WORKDIR /opt/portrait3d
 COPY deploy/ deploy/
 RUN deploy/install_packages.sh deploy/packages.txt && rm -rf /var/lib/apt/lists/*
 
-# Model assets and the build: the whole set-up, as on a fresh machine.
+# Model assets and the build: the whole set-up, as on a fresh machine. A build host whose egress
+# passes a TLS-inspecting proxy (the project's machines) lends its extra CA certificates to the
+# set-up's npm downloads as the secret extra-ca (`--secret id=extra-ca,src=FILE`, as
+# deploy/container_test.sh does): mounted for this step only, in no layer; optional.
 COPY . .
-RUN deploy/setup.sh && rm -rf .deps/npm
+RUN --mount=type=secret,id=extra-ca \
+    if [ -s /run/secrets/extra-ca ]; then export NODE_EXTRA_CA_CERTS=/run/secrets/extra-ca; fi \
+ && deploy/setup.sh && rm -rf .deps/npm
 # The binary without its symbol table: Release builds carry no debug information and nothing
 # symbolises backtraces, so it only took room in the image.
 RUN strip --strip-unneeded build/portrait3d

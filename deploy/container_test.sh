@@ -249,8 +249,13 @@ fi
 
 # --- The image ----------------------------------------------------------------------------
 log "building $image from the Dockerfile (podman build --pull=never; about 30 min on 2 cores uncached)"
+# The CA certificates added on this machine (Debian's place for them), for the build's HTTPS
+# downloads: the project's machines reach npm through a TLS-inspecting proxy (Dockerfile, secret
+# extra-ca). Empty where none are added.
+cat /usr/local/share/ca-certificates/*.crt >"$work/extra-ca.pem" 2>/dev/null || true
 build() {
-  podman build --pull=never --network host -t "$image" -f "$P3D_ROOT/Dockerfile" "$P3D_ROOT" \
+  podman build --pull=never --network host --secret "id=extra-ca,src=$work/extra-ca.pem" \
+    -t "$image" -f "$P3D_ROOT/Dockerfile" "$P3D_ROOT" \
     >"$work/build.log" 2>&1 || { tail -n 40 "$work/build.log" >&2; die "podman build failed"; }
 }
 timed build_s build
