@@ -12,7 +12,9 @@
 # It goes into a postgresql:// URL unescaped, so use URL-safe characters (hex is). Without it the
 # default below is used: "not-a-real-password-change-me", fit for a local try-out only.
 #
-# No Docker engine runs on the project's machines: this file has not been run there.
+# On the project's machines deploy/container_test.sh runs it with podman-compose 1.0.3 and the
+# override compose.host-network.yaml (every service on the host's network, as tests may only use
+# loopback there): a job on a worker, and a worker killed mid-job whose job completes.
 # tests/node/deploy_manifests_check.mjs checks it statically against the Dockerfile and the
 # program's flags (ctest -R deploy_manifests).
 name: portrait3d

@@ -31,7 +31,8 @@ for arg in "$@"; do
     *) die "unknown argument $arg (usage: deploy/container_test.sh [--no-compose | --quick])" ;;
   esac
 done
-[ "$(id -u)" -eq 0 ] || die "run as root (podman's storage and networking are set up for root)"
+# As root (podman's storage and networking are set up for root), through sudo if need be.
+[ "$(id -u)" -eq 0 ] || exec sudo "$0" "$@"
 
 "$P3D_ROOT/deploy/install_packages.sh" "$P3D_ROOT/deploy/container-packages.txt"
 "$P3D_ROOT/deploy/install_test_data.sh"  # the test photos and the glTF validator (tests/node)
@@ -183,8 +184,8 @@ psql_ok() {  # as the official image's clients: over TCP to 127.0.0.1:15432 with
   [ "$got" = "portrait3d|portrait3d|/var/lib/postgresql/data" ]
 }
 wrong_password_refused() {
-  ! podman exec -e PGPASSWORD=wrong p3d-ct-pg psql -h 127.0.0.1 -p 15432 -U portrait3d \
-    -d portrait3d -c 'SELECT 1' >/dev/null 2>&1
+  podman exec -e PGPASSWORD=wrong p3d-ct-pg psql -h 127.0.0.1 -p 15432 -U portrait3d \
+    -d portrait3d -c 'SELECT 1' 2>&1 | grep -q 'password authentication failed'
 }
 podman run -d --name p3d-ct-pg --network host -e PGPORT=15432 -e POSTGRES_USER=portrait3d \
   -e POSTGRES_PASSWORD="$pg_password" -e POSTGRES_DB=portrait3d postgres:15 >/dev/null

@@ -25,10 +25,13 @@ if [ ! -s "$PGDATA/PG_VERSION" ]; then
     --auth-local=trust --auth-host=scram-sha-256 >/dev/null
   echo "host all all all scram-sha-256" >>"$PGDATA/pg_hba.conf"
   if [ "$db" != postgres ]; then
-    # Socket only while the database is made, so no client sees a half-made server.
-    pg_ctl -D "$PGDATA" -o "-c listen_addresses=''" -w start >/dev/null
-    createdb -U "$user" "$db"
+    # While the database is made the server listens on a private socket only, so that neither
+    # a client nor pg_isready (the health check) takes the half-made server for the real one.
+    init_socket=$(mktemp -d)
+    pg_ctl -D "$PGDATA" -o "-c listen_addresses='' -c unix_socket_directories=$init_socket" -w start >/dev/null
+    createdb -h "$init_socket" -U "$user" "$db"
     pg_ctl -D "$PGDATA" -m fast -w stop >/dev/null
+    rmdir "$init_socket"
   fi
   echo "postgres-entrypoint: made the cluster in $PGDATA (user $user, database $db)"
 fi
