@@ -276,10 +276,18 @@ wait_status() {  # wait_status URL STATUS SECONDS
   done
   return 1
 }
-submit() {  # submit PORT: a fast job of two real photos; prints its id
+post_job() {  # post_job PORT [CURL ARGS]: a fast job of two real photos (deploy/test_data.tsv)
+  local port=$1; shift
   curl -s --max-time 60 -F "content=@$photos/grace_hopper.jpg" -F "style=@$photos/astronaut.png" \
-    -F 'params={"preset": "fast", "seed": 1};type=application/json' \
-    "http://127.0.0.1:$1/v1/jobs" | json id
+    -F 'params={"preset": "fast", "seed": 1};type=application/json' "$@" \
+    "http://127.0.0.1:$port/v1/jobs"
+}
+submit() {  # submit PORT: posts a job, prints its id (dies when the API does not take it)
+  local reply id
+  reply=$(post_job "$1" || true)
+  id=$(printf '%s' "$reply" | json id 2>/dev/null || true)
+  [ -n "$id" ] || die "POST /v1/jobs on port $1 took no job: ${reply:-no answer}"
+  printf '%s\n' "$id"
 }
 job() { curl -s --max-time 10 "http://127.0.0.1:$1/v1/jobs/$2"; }
 wait_job() {  # wait_job PORT ID SECONDS CONDITION: polls until the python CONDITION on j holds
@@ -341,10 +349,10 @@ check "a fast job through port 8080 succeeds" \
   test "$(json state <"$work/job-$id1.json")" = succeeded
 check "its model.glb validates (Khronos glTF validator, tests/node)" validate_glb 8080 "$id1"
 files=$(find "$volume_dir" -type f | wc -l)
-owners=$(find "$volume_dir" -mindepth 1 -printf '%u\n' | sort -u | tr '\n' ' ')
-log "serve: data volume $volume_dir: $files files, owned by uid/user: $owners"
+owners=$(find "$volume_dir" -mindepth 1 -printf '%U\n' | sort -u | tr '\n' ' ')
+log "serve: data volume $volume_dir: $files files, owned by uid $owners"
 check "the jobs and their files are in the data volume, owned by the image's user" \
-  test -n "$(find "$volume_dir" -name 'model.glb' -print -quit)" -a "$owners" = "portrait3d "
+  test -n "$(find "$volume_dir" -name 'model.glb' -print -quit)" -a "$owners" = "10001 "
 
 # SIGTERM drain (server/README.md): new jobs get 503, running ones PORTRAIT3D_SHUTDOWN_GRACE (8 s
 # in the image) and are then requeued without using up an attempt; exit status 0, within podman
@@ -356,8 +364,7 @@ stop_start=$SECONDS
 podman stop p3d-ct-serve >/dev/null 2>&1 &
 stop_pid=$!
 sleep 2
-during=$(curl -s -o /dev/null -w '%{http_code}' --max-time 5 -F "content=@$photos/grace_hopper.jpg" \
-  -F "style=@$photos/astronaut.png" http://127.0.0.1:8080/v1/jobs || true)
+during=$(post_job 8080 -o /dev/null -w '%{http_code}' || true)
 wait $stop_pid || true
 stop_s=$((SECONDS - stop_start))
 exit_code=$(podman inspect --format '{{.State.ExitCode}}' p3d-ct-serve)
