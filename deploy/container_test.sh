@@ -155,6 +155,7 @@ cleanup() {
   rm -rf "$work"
 }
 trap cleanup EXIT
+trap 'exit 143' INT TERM
 
 for port in 8080 8081 8082 5432 15432 18080; do
   (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && die "port $port on 127.0.0.1 is in use"
@@ -255,8 +256,9 @@ log "building $image from the Dockerfile (podman build --pull=never; about 30 mi
 # extra-ca). Empty where none are added.
 cat /usr/local/share/ca-certificates/*.crt >"$work/extra-ca.pem" 2>/dev/null || true
 build() {
-  podman build --pull=never --network host --secret "id=extra-ca,src=$work/extra-ca.pem" \
-    -t "$image" -f "$P3D_ROOT/Dockerfile" "$P3D_ROOT" \
+  # The docker format: OCI image configs have no HEALTHCHECK, and podman drops it from them.
+  podman build --pull=never --format docker --network host \
+    --secret "id=extra-ca,src=$work/extra-ca.pem" -t "$image" -f "$P3D_ROOT/Dockerfile" "$P3D_ROOT" \
     >"$work/build.log" 2>&1 || { tail -n 40 "$work/build.log" >&2; die "podman build failed"; }
 }
 timed build_s build
