@@ -13,8 +13,9 @@
 # Idempotent: installs what it needs, keeps the base images and podman's layer cache between
 # runs. Runs as root (podman is configured here for root, see below). Ports 8080-8082, 5432,
 # 15432 and 18080 on 127.0.0.1 must be free.
-# Usage: deploy/container_test.sh [--no-compose | --quick]
+# Usage: deploy/container_test.sh [--no-compose] [--no-build] | --quick
 #   --no-compose  everything but the Compose part
+#   --no-build    the checks on the portrait3d:latest already built (to iterate on them)
 #   --quick       what CI runs (minutes, not the ~45 of the whole): the base image, the
 #                 postgres:15 stand-in and its contract, and the containers podman-compose makes
 #                 of the Compose files (dry run); the project's image is not built
@@ -23,12 +24,13 @@ source "$(dirname "$0")/common.sh"
 log() { printf '[container] %s\n' "$*" >&2; }
 die() { printf '[container] error: %s\n' "$*" >&2; exit 1; }
 
-with_compose=1 quick=0
+with_compose=1 quick=0 no_build=0
 for arg in "$@"; do
   case "$arg" in
     --no-compose) with_compose=0 ;;
+    --no-build) no_build=1 ;;
     --quick) quick=1 ;;
-    *) die "unknown argument $arg (usage: deploy/container_test.sh [--no-compose | --quick])" ;;
+    *) die "unknown argument $arg (usage: deploy/container_test.sh [--no-compose] [--no-build] | --quick)" ;;
   esac
 done
 # As root (podman's storage and networking are set up for root), through sudo if need be.
@@ -185,8 +187,10 @@ psql_ok() {  # as the official image's clients: over TCP to 127.0.0.1:15432 with
   [ "$got" = "portrait3d|portrait3d|/var/lib/postgresql/data" ]
 }
 wrong_password_refused() {
-  podman exec -e PGPASSWORD=wrong p3d-ct-pg psql -h 127.0.0.1 -p 15432 -U portrait3d \
-    -d portrait3d -c 'SELECT 1' 2>&1 | grep -q 'password authentication failed'
+  local out
+  out=$(podman exec -e PGPASSWORD=wrong p3d-ct-pg psql -h 127.0.0.1 -p 15432 -U portrait3d \
+    -d portrait3d -c 'SELECT 1' 2>&1 || true)
+  [[ $out == *"password authentication failed"* ]]
 }
 podman run -d --name p3d-ct-pg --network host -e PGPORT=15432 -e POSTGRES_USER=portrait3d \
   -e POSTGRES_PASSWORD="$pg_password" -e POSTGRES_DB=portrait3d postgres:15 >/dev/null
@@ -261,9 +265,17 @@ build() {
     --secret "id=extra-ca,src=$work/extra-ca.pem" -t "$image" -f "$P3D_ROOT/Dockerfile" "$P3D_ROOT" \
     >"$work/build.log" 2>&1 || { tail -n 40 "$work/build.log" >&2; die "podman build failed"; }
 }
-timed build_s build
+if [ $no_build -eq 1 ]; then
+  podman image exists "$image" || die "--no-build: no image $image"
+  build_s="(not built: --no-build)"
+  log "image $image: not built (--no-build), created $(podman image inspect --format '{{.Created}}' "$image")"
+else
+  timed build_s build
+fi
 image_bytes=$(podman image inspect --format '{{.Size}}' "$image")
-log "image $image: built in ${build_s} s ($(grep -c -- '--> Using cache' "$work/build.log") steps from the cache), $image_bytes bytes ($((image_bytes / 1000000)) MB)"
+[ $no_build -eq 1 ] ||
+  log "image $image: built in ${build_s} s ($(grep -c -- '--> Using cache' "$work/build.log") steps from the cache)"
+log "image $image: $image_bytes bytes ($((image_bytes / 1000000)) MB); HEALTHCHECK $(podman image inspect --format '{{if .Config.Healthcheck}}present{{else}}MISSING{{end}}' "$image")"
 
 # --- HTTP helpers (all to 127.0.0.1) ------------------------------------------------------
 json() { python3 -c 'import json,sys; v=json.load(sys.stdin)
