@@ -12,7 +12,7 @@
 #
 # Idempotent: installs what it needs, keeps the base images and podman's layer cache between
 # runs. Runs as root (podman is configured here for root, see below). Ports 8080-8082, 5432,
-# 15432 and 18080 on 127.0.0.1 must be free.
+# 15432 and 18580 on 127.0.0.1 must be free.
 # Usage: deploy/container_test.sh [--no-compose] [--no-build] | --quick
 #   --no-compose  everything but the Compose part
 #   --no-build    the checks on the portrait3d:latest already built (to iterate on them)
@@ -159,7 +159,7 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 143' INT TERM
 
-for port in 8080 8081 8082 5432 15432 18080; do
+for port in 8080 8081 8082 5432 15432 18580; do
   (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && die "port $port on 127.0.0.1 is in use"
 done
 
@@ -254,7 +254,6 @@ if [ $quick -eq 1 ]; then
 fi
 
 # --- The image ----------------------------------------------------------------------------
-log "building $image from the Dockerfile (podman build --pull=never; about 30 min on 2 cores uncached)"
 # The CA certificates added on this machine (Debian's place for them), for the build's HTTPS
 # downloads: the project's machines reach npm through a TLS-inspecting proxy (Dockerfile, secret
 # extra-ca). Empty where none are added.
@@ -270,6 +269,7 @@ if [ $no_build -eq 1 ]; then
   build_s="(not built: --no-build)"
   log "image $image: not built (--no-build), created $(podman image inspect --format '{{.Created}}' "$image")"
 else
+  log "building $image from the Dockerfile (podman build --pull=never; about 45 min on 2 cores uncached)"
   timed build_s build
 fi
 image_bytes=$(podman image inspect --format '{{.Size}}' "$image")
@@ -401,25 +401,25 @@ podman rm -f -t 0 p3d-ct-serve >/dev/null
 podman volume rm -f p3d-ct-data >/dev/null
 
 # --- worker: the same image on a PostgreSQL store ------------------------------------------
-log "worker: the postgres:15 stand-in on 127.0.0.1:15432, an API replica (serve --workers 0) on 18080, a worker (health 8081)"
+log "worker: the postgres:15 stand-in on 127.0.0.1:15432, an API replica (serve --workers 0) on 18580, a worker (health 8081)"
 podman run -d --name p3d-ct-pg --network host -e PGPORT=15432 -e POSTGRES_USER=portrait3d \
   -e POSTGRES_PASSWORD="$pg_password" -e POSTGRES_DB=portrait3d postgres:15 >/dev/null
 pg_ready p3d-ct-pg || fail "worker: the postgres:15 stand-in is not ready"
 store="postgresql://portrait3d:$pg_password@127.0.0.1:15432/portrait3d"
 podman run -d --name p3d-ct-worker --network host -e PORTRAIT3D_STORE="$store" \
   -e PORTRAIT3D_WORKERS=1 -e PORTRAIT3D_WORKER_THREADS=2 "$image" worker >/dev/null
-podman run -d --name p3d-ct-api --network host -e PORTRAIT3D_STORE="$store" -e PORTRAIT3D_PORT=18080 \
+podman run -d --name p3d-ct-api --network host -e PORTRAIT3D_STORE="$store" -e PORTRAIT3D_PORT=18580 \
   "$image" serve --workers 0 >/dev/null
 check "worker is ready (GET :8081/readyz 200)" wait_status http://127.0.0.1:8081/readyz 200 300
 check "podman healthcheck run (the image's HEALTHCHECK) passes on worker" healthy p3d-ct-worker
-wait_status http://127.0.0.1:18080/readyz 200 120 || true
-id3=$(submit 18080)
-timed job3_s wait_job 18080 "$id3" 900 "$ended" || true
+wait_status http://127.0.0.1:18580/readyz 200 120 || true
+id3=$(submit 18580)
+timed job3_s wait_job 18580 "$id3" 900 "$ended" || true
 log "worker: job $id3 after ${job3_s} s: $(job_summary "$id3")"
 check "a fast job through the API replica succeeds, run by the worker container" \
   test "$(json state <"$work/job-$id3.json")" = succeeded -a \
   -n "$(podman logs p3d-ct-worker 2>&1 | grep "$id3" | head -n 1)"
-check "its model.glb validates" validate_glb 18080 "$id3"
+check "its model.glb validates" validate_glb 18580 "$id3"
 podman stop p3d-ct-worker >/dev/null
 check "worker: SIGTERM exits with status 0" \
   test "$(podman inspect --format '{{.State.ExitCode}}' p3d-ct-worker)" = 0
