@@ -165,8 +165,8 @@ nlohmann::json texture_options_json(const TextureStageOptions& o) {
 TextureStageOptions texture_preset(const std::string& name) {
   // The loss, not the network, is most of an iteration here (2 CPU cores): the reference's
   // 1024 output x 5000 style samples cost several times the network. fast and default sample
-  // 512 x 1024 and default stops at 120 iterations, which keeps it under 60 s a job
-  // (portrait3d bench: 0.33-0.39 s an iteration at 256 px); high keeps the reference's counts.
+  // 512 x 1024; default's 120 iterations take about 11 s (portrait3d bench: 0.09 s an iteration
+  // at 256 px, README "Presets, speed and quality"); high keeps the reference's counts.
   TextureStageOptions o;
   if (name == "fast") {
     o.iterations = 80;
