@@ -73,7 +73,7 @@ services:
     restart: unless-stopped
 
   # Workers: each runs one job at a time on 2 compute threads. A default-preset job peaks at
-  # ~725 MiB resident and keeps 2 cores busy for ~50 s (fast: 510 MiB, ~30 s; README's preset
+  # ~720 MiB resident and keeps 2 cores busy for ~14 s (fast: 510 MiB, ~10 s; README's preset
   # table, from `portrait3d bench`); the 2G limit also covers a `high` job (1.52 GiB). Jobs and
   # threads are set explicitly: the defaults are sized from the cores the process may run on,
   # which in a container are the host's, not its CPU limit.
@@ -91,7 +91,8 @@ services:
       PORTRAIT3D_HEALTH_HOST: 0.0.0.0
       PORTRAIT3D_HEALTH_PORT: "8081"
       # A running job gets this long to finish on `docker compose stop` before it is requeued
-      # (a default job takes ~50 s); stop_grace_period leaves time to requeue and exit.
+      # (a default job takes ~14 s, high about 3 min); stop_grace_period leaves time to requeue
+      # and exit.
       PORTRAIT3D_SHUTDOWN_GRACE: 60s
     expose:
       - "8081"

@@ -31,8 +31,8 @@ spec:
         fsGroup: 10001
         seccompProfile:
           type: RuntimeDefault
-      # On SIGTERM a running job gets PORTRAIT3D_SHUTDOWN_GRACE (60s, longer than a default job's
-      # ~50 s) to finish before it is requeued; then 15 s more to requeue and exit.
+      # On SIGTERM a running job gets PORTRAIT3D_SHUTDOWN_GRACE (60s, several default jobs: one
+      # takes ~14 s) to finish before it is requeued; then 15 s more to requeue and exit.
       terminationGracePeriodSeconds: 75
       containers:
         - name: worker
@@ -83,7 +83,7 @@ spec:
             periodSeconds: 10
             timeoutSeconds: 5
             failureThreshold: 2
-          # A default-preset job peaks at ~725 MiB resident and keeps 2 cores busy for ~50 s
+          # A default-preset job peaks at ~720 MiB resident and keeps 2 cores busy for ~14 s
           # (fast preset: 510 MiB; README's preset table, from `portrait3d bench`). The memory
           # limit also covers a `high` job (1.52 GiB), which would otherwise be OOM-killed and
           # retried until it fails.
