@@ -66,10 +66,6 @@ int run_service(Args& args, server::Role role) {
 
   // An API replica runs no job: it needs neither the models nor their memory.
   if (config.workers != 0) {
-    // One compute thread here, before the workers set theirs: libgomp spins between parallel
-    // regions only while it manages no more threads than there are cores, and an OpenMP team on
-    // this thread, which runs no job, made the workers' teams sleep and wake at every region.
-    core::set_compute_threads(1);
     spdlog::info("loading models");
     pipeline::warm_up();
   }

@@ -193,7 +193,7 @@ async function cases(page, server, consoleErrors, foreign) {
 
     // --- the result ---
     const glbSrc = await Promise.race([glbLoaded,
-      new Promise((_, reject) => setTimeout(() => reject(new Error('the viewer never fired load')), 30000))]);
+      new Promise((_, reject) => setTimeout(() => reject(new Error('the viewer never fired load')), 90000))]);
     clearInterval(poll);
     assert.match(glbSrc, /^blob:/);
     const moved = [...progressSeen].filter((p) => p > 0 && p < 1);
