@@ -75,7 +75,10 @@ for target in "${targets[@]}"; do
   out="$findings/$target.log"
   log "fuzzing $target for ${seconds}s"
   status=0
-  "$exe" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=4096 -max_len=65536 \
+  # -timeout: an input that runs longer is a hang. It stays above the longest deadline a target
+  # can meet by design (the upload check of a driving video gives up after 10 s), and units
+  # slower than libFuzzer's report_slow_units (10 s) are listed but are no findings.
+  "$exe" -max_total_time="$seconds" -timeout=25 -rss_limit_mb=4096 -max_len=65536 \
     -print_final_stats=1 -artifact_prefix="$findings/$target-" "$corpus" "$seeds" \
     >"$out" 2>&1 || status=$?
   done_line=$(grep -E '^#[0-9]+.*(DONE|pulse|NEW|REDUCE|INITED)' "$out" | tail -n 1 || true)
@@ -84,7 +87,9 @@ for target in "${targets[@]}"; do
   cov=$(grep -o 'cov: [0-9]*' <<<"$done_line" | cut -d' ' -f2)
   ft=$(grep -o 'ft: [0-9]*' <<<"$done_line" | cut -d' ' -f2)
   units=$(find "$corpus" -type f | wc -l)
-  crashes=$(find "$findings" -name "$target-*" -type f | wc -l)
+  crashes=$(find "$findings" -name "$target-*" -not -name "$target-slow-unit-*" -type f | wc -l)
+  slow=$(find "$findings" -name "$target-slow-unit-*" -type f | wc -l)
+  [ "$slow" -eq 0 ] || log "$target: $slow slow unit(s) under the timeout, kept in $findings"
   printf '%-13s %8s %12s %10s %8s %9s %8s %8s\n' "$target" "${seconds}s" "${execs:-?}" \
     "${rate:-?}" "${cov:-?}" "${ft:-?}" "$units" "$crashes" >>"$summary"
   if [ "$status" -ne 0 ] || [ "$crashes" -gt 0 ]; then
