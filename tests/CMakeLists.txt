@@ -27,7 +27,8 @@ set_tests_properties(postgres_stop PROPERTIES FIXTURES_CLEANUP postgres)
 function(p3d_add_test name)
   cmake_parse_arguments(ARG "SANITIZE;POSTGRES" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} p3d_openmp_wait_policy GTest::gtest
+                        GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     P3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}" P3D_BINARY_DIR="${PROJECT_BINARY_DIR}"

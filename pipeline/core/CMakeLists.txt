@@ -33,3 +33,7 @@ target_include_directories(p3d_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_core
   PUBLIC p3d_proto ${OpenCV_LIBS} spdlog::spdlog
   PRIVATE torch OpenSSL::Crypto)
+
+# Linked into every executable (an object library: a static library would drop the unreferenced
+# object): sets libgomp's barrier spin before libgomp starts (openmp_wait_policy.cc).
+add_library(p3d_openmp_wait_policy OBJECT openmp_wait_policy.cc)

@@ -26,11 +26,14 @@ void setup_process(const ProcessOptions& options) {
   // expensive on these VMs: keep freed memory in the process instead.
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
-  // One arena for every thread: a thread's own arena grows in 64 MiB heaps that it unmaps as
-  // they empty, so a server worker page-faulted its tensors back in every iteration (a default
-  // job 30-40 % slower than `stylize`, which runs on the main thread; server/bench/
-  // service_speed.sh). Torch allocates few, large blocks: the shared lock costs nothing here.
-  mallopt(M_ARENA_MAX, 1);
+  // A thread's own arena grows in 64 MiB heaps and unmaps each one as it empties, whatever the
+  // trim threshold: a server worker page-faulted its tensors back in every iteration (a default
+  // job 30-50 % slower than `stylize`, whose main thread uses the brk arena;
+  // server/bench/service_speed.sh). A heap is only unmapped while the space left around it
+  // exceeds the top pad, which 128 MiB never does. One arena for all threads did the same for
+  // the worker but made the HTTP threads queue on its lock (10 context switches a request, half
+  // the requests/s; server/bench/bench_server.sh).
+  mallopt(M_TOP_PAD, 128 << 20);
   // libtorch starts with one thread here; oneDNN convolutions are 9-15x faster than without.
   set_compute_threads(options.threads);
   at::globalContext().setUserEnabledMkldnn(true);

@@ -54,6 +54,16 @@ TEST(Cli, GlobalFlagsHaveEnvironmentVariables) {
   EXPECT_EQ(r.status, 0) << r.output;
 }
 
+TEST(Cli, OpenMpSpinsBrieflyUnlessTheUserSetsIt) {
+  // libgomp prints the settings it started with; the executable sets them before libgomp starts.
+  ProcessResult r = run("help", "OMP_DISPLAY_ENV=verbose");
+  EXPECT_NE(r.output.find("GOMP_SPINCOUNT = '1000'"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("OMP_WAIT_POLICY = 'ACTIVE'"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("usage: portrait3d"), std::string::npos) << r.output;
+  r = run("help", "OMP_DISPLAY_ENV=verbose GOMP_SPINCOUNT=300000");
+  EXPECT_NE(r.output.find("GOMP_SPINCOUNT = '300000'"), std::string::npos) << r.output;
+}
+
 TEST(Cli, InstalledAssetsVerify) {
   const ProcessResult r = run("assets");
   EXPECT_EQ(r.status, 0) << r.output;

@@ -13,7 +13,7 @@ target_link_libraries(p3d_fuzz_support PUBLIC p3d_server p3d_core PkgConfig::HTT
 function(p3d_add_fuzzer name)
   set(target fuzz_${name})
   add_executable(${target} ${name}_fuzzer.cc)
-  target_link_libraries(${target} PRIVATE ${ARGN})
+  target_link_libraries(${target} PRIVATE ${ARGN} p3d_openmp_wait_policy)
   target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
   set_target_properties(${target} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
   if(P3D_FUZZ)
