@@ -5,10 +5,12 @@
 // squarely the photo sees each: a side the photo sees only at a grazing angle (the far cheek of
 // a turned head, stretched over few pixels) takes the other side's colour where that one faces
 // the photo better, with a smooth weight so no seam shows; a frontal face keeps its own colours.
-// Texels neither side shows are filled by pull-push interpolation, so no texel is left black.
+// Texels neither side shows are filled by pull-push interpolation, so no texel is left black;
+// so are the texels of the chart's rim whose colour is not the face's skin (rim_fill.h).
 
 #include <opencv2/core.hpp>
 
+#include "pipeline/geometry/rim_fill.h"
 #include "pipeline/render/mesh.h"
 
 namespace p3d::geometry {
@@ -18,6 +20,8 @@ struct TextureOptions {
   double min_facing = 0.2;   // cosine between normal and view below which the photo is not used
   double full_facing = 0.5;  // ... and from which a texel's own colour is used alone
   double depth_tolerance = 0.01;  // of the mesh's size: slack of the visibility test
+  bool fill_rim = true;           // refill the rim's non-skin texels from the skin beside them
+  RimOptions rim;
 };
 
 enum TexelSource : uint8_t { kTexelFilled = 0, kTexelMirrored = 1, kTexelPhoto = 2 };
@@ -27,6 +31,7 @@ struct CanonicalTexture {
   cv::Mat source;                // CV_8U, a TexelSource per texel
   double photo_fraction = 0;     // of the texels the mesh covers, the share mostly its own colour
   double mirrored_fraction = 0;  // ... and the share mostly its mirror texel's
+  RimReport rim;                 // measured whether or not the rim was filled
 };
 
 // The shares of a point's own photo colour (or position) and of its mirror point's, from the

@@ -209,6 +209,7 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
     result.texture = t.texture;
     result.texture_photo_fraction = t.photo_fraction;
     result.texture_mirrored_fraction = t.mirrored_fraction;
+    result.texture_rim = t.rim;
   });
   return result;
 }
@@ -255,7 +256,11 @@ nlohmann::json geometry_summary(const GeometryResult& r) {
       {"texture",
        {{"size", r.texture.cols},
         {"photo_fraction", r.texture_photo_fraction},
-        {"mirrored_fraction", r.texture_mirrored_fraction}}},
+        {"mirrored_fraction", r.texture_mirrored_fraction},
+        {"rim",
+         {{"texels_refilled", r.texture_rim.dropped},
+          {"non_skin_before", r.texture_rim.non_skin_before},
+          {"non_skin_after", r.texture_rim.non_skin_after}}}}},
       {"timings_ms", timings},
       {"total_ms", total},
   };

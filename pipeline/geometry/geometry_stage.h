@@ -16,6 +16,7 @@
 
 #include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/face_deformation.h"
+#include "pipeline/geometry/rim_fill.h"
 #include "pipeline/render/mesh.h"
 #include "proto/job.h"
 
@@ -81,6 +82,7 @@ struct GeometryResult {
   cv::Mat texture;                       // canonical texture t_x, CV_8UC3 BGR
   double texture_photo_fraction = 0;     // share of the UV chart seen in the photo
   double texture_mirrored_fraction = 0;  // ... filled from the mirror side
+  RimReport texture_rim;                 // the rim's non-skin texels, before and after the fill
   std::vector<StepTime> timings;
 };
 

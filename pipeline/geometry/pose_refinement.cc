@@ -45,6 +45,7 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
   const render::Mesh in_image = coarse_mesh(mesh);
   TextureOptions texture_options;
   texture_options.size = kLookTexture;
+  texture_options.fill_rim = false;  // the pose is read from the face as the photo shows it
   const cv::Mat texture = project_texture(in_image, image, texture_options).texture;
   render::RenderOptions render_options;
   render_options.texture_width = render_options.texture_height = kLookTexture;
