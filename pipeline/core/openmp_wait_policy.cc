@@ -40,8 +40,8 @@ void short_openmp_spin(int, char** argv, char** env) {
   std::free(with_spin);  // no /proc: carry on with libgomp's defaults
 }
 
-__attribute__((section(".preinit_array"), used)) void (*const kShortOpenmpSpin)(int, char**,
-                                                                                 char**) =
+using PreinitFunction = void (*)(int, char**, char**);
+__attribute__((section(".preinit_array"), used)) const PreinitFunction kShortOpenmpSpin =
     short_openmp_spin;
 
 }  // namespace

@@ -37,9 +37,9 @@ SkinModel fit_skin(const cv::Mat& colour, const cv::Mat& weight, const cv::Mat& 
 cv::Mat skin_distance(const cv::Mat& bgr, const SkinModel& skin);
 
 struct RimReport {
-  int dropped = 0;               // texels set to weight 0
-  double non_skin_before = 0;    // share of the measure band's known texels that are not skin
-  double non_skin_after = -1;    // ... of its texels in the filled texture (set by the caller)
+  int dropped = 0;             // texels set to weight 0
+  double non_skin_before = 0;  // share of the measure band's known texels that are not skin
+  double non_skin_after = -1;  // ... of its texels in the filled texture (set by the caller)
   SkinModel skin;
 };
 
