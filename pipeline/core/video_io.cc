@@ -24,6 +24,9 @@
 #define P3D_ADDRESS_SANITIZER 1
 #endif
 #endif
+#ifdef P3D_ADDRESS_SANITIZER
+#include <sanitizer/common_interface_defs.h>
+#endif
 
 namespace p3d::core {
 namespace {
@@ -88,6 +91,14 @@ cv::Mat shrink(const cv::Mat& frame, int max_side) {
 
 [[noreturn]] void decode_in_child(const std::filesystem::path& path, const VideoLimits& limits,
                                   const VideoDecodeOptions& options, int fd) {
+#ifdef P3D_ADDRESS_SANITIZER
+  // This child is the sandbox for hostile video: a memory error inside the decoder kills it
+  // and the parent answers invalid_video. Debian's OpenCV 4.6 FFmpeg backend over-reads a frame
+  // buffer in VideoCapture::retrieve on some corrupt streams (found by fuzz_video); the report
+  // is still printed, but the fuzzer's own death callback, inherited by fork, would record the
+  // contained death as a crash of the fuzzed process.
+  __sanitizer_set_death_callback([] { ::_exit(3); });
+#endif
   rlimit cpu{static_cast<rlim_t>(options.timeout_seconds) + 1,
              static_cast<rlim_t>(options.timeout_seconds) + 2};
   setrlimit(RLIMIT_CPU, &cpu);
