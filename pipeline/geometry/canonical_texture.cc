@@ -148,15 +148,18 @@ CanonicalTexture project_texture(const render::Mesh& mesh, const cv::Mat& photo,
         ErrorCode::kInvalidArgument,
         "canonical texture: the photo sees no part of the mesh (is it in the photo's frame?)");
   }
-  const cv::Mat depth = rim_depth(covered);
-  cv::Mat rim_weight = weight.clone();
-  const cv::Mat features = v.rows() >= kFaceMeshPoints
-                               ? feature_mask(mesh.uv.topRows(kFaceMeshPoints), size)
-                               : cv::Mat();
-  out.rim = drop_non_skin_rim(colour, rim_weight, depth, features, options.rim);
-  if (options.fill_rim) weight = rim_weight;
+  cv::Mat depth;
+  if (options.fill_rim) {
+    depth = rim_depth(covered);
+    const cv::Mat features = v.rows() >= kFaceMeshPoints
+                                 ? feature_mask(mesh.uv.topRows(kFaceMeshPoints), size)
+                                 : cv::Mat();
+    out.rim = drop_non_skin_rim(colour, weight, depth, features, options.rim);
+  }
   pull_push_fill(colour, weight).convertTo(out.texture, CV_8UC3);
-  out.rim.non_skin_after = non_skin_fraction(out.texture, depth, out.rim.skin, options.rim);
+  if (options.fill_rim) {
+    out.rim.non_skin_after = non_skin_fraction(out.texture, depth, out.rim.skin, options.rim);
+  }
   out.photo_fraction = n_covered ? static_cast<double>(n_photo) / n_covered : 0.0;
   out.mirrored_fraction = n_covered ? static_cast<double>(n_mirror) / n_covered : 0.0;
   return out;

@@ -31,7 +31,7 @@ struct CanonicalTexture {
   cv::Mat source;                // CV_8U, a TexelSource per texel
   double photo_fraction = 0;     // of the texels the mesh covers, the share mostly its own colour
   double mirrored_fraction = 0;  // ... and the share mostly its mirror texel's
-  RimReport rim;                 // measured whether or not the rim was filled
+  RimReport rim;                 // what the rim fill did (empty without it)
 };
 
 // The shares of a point's own photo colour (or position) and of its mirror point's, from the

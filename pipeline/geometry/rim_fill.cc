@@ -25,28 +25,9 @@ float median_of(std::vector<float>& values) {
 // Below these spreads (Lab units) a very even skin would call every shading step non-skin.
 constexpr float kMinSpread[3] = {6.0f, 3.0f, 3.0f};
 
-}  // namespace
-
-cv::Mat rim_depth(const cv::Mat& covered) {
-  CV_Assert(covered.type() == CV_8U);
-  cv::Mat inside = covered != 0;
-  // The chart's edge is where covered texels meet uncovered ones, the image border included.
-  cv::Mat padded;
-  cv::copyMakeBorder(inside, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
-  cv::Mat distance;
-  cv::distanceTransform(padded, distance, cv::DIST_L2, cv::DIST_MASK_PRECISE);
-  distance = distance(cv::Rect(1, 1, covered.cols, covered.rows)).clone();
-  std::vector<cv::Point> points;
-  cv::findNonZero(inside, points);
-  const double width = points.empty() ? 1.0 : std::max(1, cv::boundingRect(points).width);
-  cv::Mat depth = distance / width;
-  depth.setTo(-1.0f, ~inside);
-  return depth;
-}
-
-SkinModel fit_skin(const cv::Mat& colour, const cv::Mat& weight, const cv::Mat& depth, double lo,
+// The skin model of the known texels (weight > 0) of `lab` between depths lo and hi.
+SkinModel fit_skin(const cv::Mat& lab, const cv::Mat& weight, const cv::Mat& depth, double lo,
                    double hi) {
-  const cv::Mat lab = to_lab(colour);
   std::vector<float> channel[3];
   for (int y = 0; y < lab.rows; ++y) {
     for (int x = 0; x < lab.cols; ++x) {
@@ -67,8 +48,8 @@ SkinModel fit_skin(const cv::Mat& colour, const cv::Mat& weight, const cv::Mat& 
   return skin;
 }
 
-cv::Mat skin_distance(const cv::Mat& bgr, const SkinModel& skin) {
-  const cv::Mat lab = to_lab(bgr);
+// Robust distance of each texel's Lab colour from the skin model (CV_32F).
+cv::Mat skin_distance(const cv::Mat& lab, const SkinModel& skin) {
   cv::Mat distance(lab.size(), CV_32F);
   for (int y = 0; y < lab.rows; ++y) {
     for (int x = 0; x < lab.cols; ++x) {
@@ -82,6 +63,25 @@ cv::Mat skin_distance(const cv::Mat& bgr, const SkinModel& skin) {
     }
   }
   return distance;
+}
+
+}  // namespace
+
+cv::Mat rim_depth(const cv::Mat& covered) {
+  CV_Assert(covered.type() == CV_8U);
+  cv::Mat inside = covered != 0;
+  // The chart's edge is where covered texels meet uncovered ones, the image border included.
+  cv::Mat padded;
+  cv::copyMakeBorder(inside, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::Mat distance;
+  cv::distanceTransform(padded, distance, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  distance = distance(cv::Rect(1, 1, covered.cols, covered.rows)).clone();
+  std::vector<cv::Point> points;
+  cv::findNonZero(inside, points);
+  const double width = points.empty() ? 1.0 : std::max(1, cv::boundingRect(points).width);
+  cv::Mat depth = distance / width;
+  depth.setTo(-1.0f, ~inside);
+  return depth;
 }
 
 cv::Mat feature_mask(const Eigen::MatrixX2d& face_mesh_uv, int size) {
@@ -111,9 +111,10 @@ RimReport drop_non_skin_rim(const cv::Mat& colour, cv::Mat& weight, const cv::Ma
   RimReport report;
   // The skin is learnt inside the reach of the rim's hair, from cheeks, forehead and jaw; eyes,
   // brows, nostrils and lips lie there too but, a minority, barely move the median.
-  report.skin = fit_skin(colour, weight, depth, options.reach, 2.5 * options.reach);
+  const cv::Mat lab = to_lab(colour);
+  report.skin = fit_skin(lab, weight, depth, options.reach, 2.5 * options.reach);
   if (!report.skin.valid) return report;
-  const cv::Mat distance = skin_distance(colour, report.skin);
+  const cv::Mat distance = skin_distance(lab, report.skin);
   // Non-skin (or unseen) texels within reach; of them, those joined to the chart's edge are
   // hair, ears or background reaching in, while the brows and eyes stand apart.
   cv::Mat candidate(weight.size(), CV_8U, cv::Scalar(0));
@@ -157,7 +158,7 @@ RimReport drop_non_skin_rim(const cv::Mat& colour, cv::Mat& weight, const cv::Ma
 double non_skin_fraction(const cv::Mat& texture, const cv::Mat& depth, const SkinModel& skin,
                          const RimOptions& options) {
   if (!skin.valid) return 0;
-  const cv::Mat distance = skin_distance(texture, skin);
+  const cv::Mat distance = skin_distance(to_lab(texture), skin);
   int band = 0, non_skin = 0;
   for (int y = 0; y < depth.rows; ++y) {
     for (int x = 0; x < depth.cols; ++x) {

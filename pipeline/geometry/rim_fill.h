@@ -27,15 +27,6 @@ struct SkinModel {
 // the edge); -1 outside the chart. `covered` is CV_8U, non-zero inside.
 cv::Mat rim_depth(const cv::Mat& covered);
 
-// The skin model of `colour` (CV_32FC3 BGR, 0-255) over the known texels (weight > 0) between
-// depths lo and hi.
-SkinModel fit_skin(const cv::Mat& colour, const cv::Mat& weight, const cv::Mat& depth, double lo,
-                   double hi);
-
-// Robust distance of each texel's colour from the skin model (CV_32F), for CV_32FC3 or CV_8UC3
-// BGR.
-cv::Mat skin_distance(const cv::Mat& bgr, const SkinModel& skin);
-
 struct RimReport {
   int dropped = 0;             // texels set to weight 0
   double non_skin_before = 0;  // share of the measure band's known texels that are not skin
