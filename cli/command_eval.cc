@@ -8,22 +8,28 @@
 #include "cli/args.h"
 #include "cli/command.h"
 #include "cli/job_flags.h"
+#include "pipeline/core/comma_list.h"
 #include "pipeline/evaluation/evaluation.h"
+#include "pipeline/evaluation/likeness_sweep.h"
 #include "proto/error.h"
 
 namespace p3d::cli {
 namespace {
 
 int run_eval(Args& args) {
-  args.parse(
-      {"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations", "view-size",
-       "texture-size", "seed", "feature-net", "precision", "style-weight", "content-weight"},
-      {"no-2d"});
+  args.parse({"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations",
+              "view-size", "texture-size", "seed", "feature-net", "precision", "style-weight",
+              "content-weight", "identity-weight", "likeness-sweep"},
+             {"no-2d"});
   if (args.help()) {
     std::cout << "  --pairs N                 the first N of all content x style pairs, "
                  "ordered so every image appears (N >= the larger count; default all)\n"
                  "  --pair CONTENT:STYLE      one pair by file name or stem; repeat for more\n"
                  "  --no-2d                   skip the 2D STROTSS baseline (to compare networks)\n"
+                 "  --identity-weight W       scale of the texture loss's identity term, 0 = off "
+                 "(default 1)\n"
+                 "  --likeness-sweep W,W,...  run once per likeness (content weight), ascending; "
+                 "writes DIR/tradeoff.json and DIR/tradeoff.png (style and identity against it)\n"
                  "  writes DIR/eval.json, DIR/eval.png and DIR/pairs/<content>__<style>.png\n";
     return 0;
   }
@@ -45,11 +51,34 @@ int run_eval(Args& args) {
   options.params = job_params_from_flags(args);
   options.feature_net = args.value_or("feature-net", "");
   options.precision = args.value_or("precision", "");
+  options.identity_weight = args.double_or("identity-weight", 1.0, 0.0, 10.0);
   options.with_2d = !args.has("no-2d");
   std::filesystem::create_directories(options.out_dir);
-
-  const nlohmann::json report = evaluation::run_evaluation(
-      options, [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+  const auto log = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+  if (const auto sweep = args.value("likeness-sweep")) {
+    std::vector<double> weights;
+    for (const std::string& w : core::split_comma_list(*sweep)) {
+      try {
+        size_t used = 0;
+        weights.push_back(std::stod(w, &used));
+        if (used != w.size()) throw std::invalid_argument(w);
+      } catch (const std::logic_error&) {
+        throw Error(ErrorCode::kInvalidArgument, "--likeness-sweep: '" + w + "' is not a number");
+      }
+    }
+    const nlohmann::json tradeoff = evaluation::run_likeness_sweep(options, weights, log);
+    for (const auto& p : tradeoff.at("points")) {
+      const auto& s = p.at("ours");
+      std::printf(
+          "content_weight %-6g identity top-1 %.3f  style top-1 %.3f  identity cos %.3f  "
+          "style distance %.3f\n",
+          p.at("content_weight").get<double>(), s.at("identity_top1").get<double>(),
+          s.at("style_top1").get<double>(), s.at("identity_cos_mean").get<double>(),
+          s.at("style_distance_mean").get<double>());
+    }
+    return 0;
+  }
+  const nlohmann::json report = evaluation::run_evaluation(options, log);
   std::cout << evaluation::summary_table(report);
   return 0;
 }
@@ -58,7 +87,8 @@ P3D_COMMAND("eval",
             "eval --content-dir DIR --style-dir DIR --out DIR [--pairs N | --pair CONTENT:STYLE "
             "...] [--preset fast|default|high] [--iterations N] [--view-size PX] "
             "[--texture-size PX] [--seed N] [--style-weight W] [--content-weight W] "
-            "[--feature-net NAME] [--precision auto|float32|bfloat16] [--no-2d]",
+            "[--feature-net NAME] [--precision auto|float32|bfloat16] [--identity-weight W] "
+            "[--likeness-sweep W,W,...] [--no-2d]",
             "identity and style scores of stylizations vs geometry-only and 2D baselines",
             run_eval);
 

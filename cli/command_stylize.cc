@@ -26,7 +26,7 @@ int run_stylize_command(Args& args) {
               "view-size",       "texture-size", "content-landmarks",
               "style-landmarks", "feature-net",  "precision",
               "profile",         "score-every",  "preview-every",
-              "detail-levels",   "driving"},
+              "detail-levels",   "driving",      "identity-weight"},
              {"no-views"});
   if (args.help()) return 0;
   args.expect_positionals(0, 0, "flags only (see --help)");
@@ -49,6 +49,7 @@ int run_stylize_command(Args& args) {
   extras.score_every = args.int_or("score-every", extras.score_every, 0, 5000);
   extras.preview_every = args.int_or("preview-every", extras.preview_every, 0, 5000);
   extras.detail_levels = args.int_or("detail-levels", extras.detail_levels, -1, 4);
+  extras.identity_weight = args.double_or("identity-weight", extras.identity_weight, 0.0, 10.0);
 
   const ProgressFn progress = [&](const JobProgress& p) {
     // One line per step; the texture stage reports every iteration.
@@ -73,7 +74,7 @@ P3D_COMMAND("stylize",
             "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
             "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
             "[--feature-net NAME] [--precision auto|float32|bfloat16] [--score-every N] "
-            "[--preview-every N] [--detail-levels N] [--profile TRACE.json] "
+            "[--preview-every N] [--detail-levels N] [--identity-weight W] [--profile TRACE.json] "
             "[--no-views] [--driving VIDEO]",
             "stylize a photo after an artwork: model.glb, texture, views, result.json; with "
             "--driving, the head animated by the video (reenactment.webm)",

@@ -134,6 +134,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       texture::job_texture_options(params, extras.feature_net);
   tex_options.detail_levels = extras.detail_levels;
   tex_options.precision = extras.precision;
+  tex_options.identity_weight = extras.identity_weight;
   tex_options.Check();
   JobOutcome outcome;
   ArtifactWriter writer(input.output_dir);
@@ -309,6 +310,9 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   tex_json["precision"] = tex.precision;
   tex_json["detail_levels"] = tex.detail_levels;  // resolved
   tex_json["texels_per_pixel"] = tex.texels_per_pixel;
+  tex_json["identity_term"] = {{"loss_weight", tex.identity_loss_weight},
+                               {"views", tex.identity_views},
+                               {"every", tex.identity_every}};
   tex_json["seconds"] = {{"views", tex.view_seconds},
                          {"style_features", tex.style_seconds},
                          {"optimize", tex.optimize_seconds},
@@ -317,7 +321,8 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                            {"features", tex.optimize_parts.features},
                            {"loss", tex.optimize_parts.loss},
                            {"backward", tex.optimize_parts.backward},
-                           {"step", tex.optimize_parts.step}}}};
+                           {"step", tex.optimize_parts.step},
+                           {"identity", tex.optimize_parts.identity}}}};
   writer.json_file("result.json", result);
   outcome.artifacts = writer.written();
   report("export", 1, 1, 1.0);

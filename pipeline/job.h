@@ -21,7 +21,8 @@ struct StylizeExtras {
   // Iterations between frontal previews of the texture (preview.png, also at iteration 0 and
   // after the last) for a client to watch; 0 = none.
   int preview_every = 10;
-  int detail_levels = -1;  // TextureStageOptions::detail_levels (-1 = auto)
+  int detail_levels = -1;        // TextureStageOptions::detail_levels (-1 = auto)
+  double identity_weight = 1.0;  // TextureStageOptions::identity_weight (0 = the term off)
 };
 
 // Runs every stage and writes into input.output_dir: model.glb, texture.png,

@@ -231,6 +231,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   texture::TextureStageOptions tex_options =
       texture::job_texture_options(options.params, options.feature_net);
   tex_options.precision = options.precision;
+  tex_options.identity_weight = options.identity_weight;
+  tex_options.Check();
   const geometry::GeometryOptions geo_options =
       geometry::job_geometry_options(options.params, tex_options.texture_size);
   const std::vector<fs::path> contents = core::image_files_in(options.content_dir);

@@ -28,9 +28,10 @@ struct EvalOptions {
   // `pairs` of select_pairs, 0 = all of them.
   int pairs = 0;
   std::vector<std::pair<std::string, std::string>> named_pairs;
-  JobParams params;         // preset, iterations, view and texture size, seed, as stylize
-  std::string feature_net;  // "" = the default (texture_stage.h)
-  std::string precision;    // "" = the default (TextureStageOptions::precision)
+  JobParams params;              // preset, iterations, view and texture size, seed, as stylize
+  std::string feature_net;       // "" = the default (texture_stage.h)
+  std::string precision;         // "" = the default (TextureStageOptions::precision)
+  double identity_weight = 1.0;  // TextureStageOptions::identity_weight, for ours
   // The 2D STROTSS baseline costs as much as ours; comparing texture networks needs it once.
   bool with_2d = true;
 };

@@ -1,6 +1,7 @@
 add_library(p3d_texture
   feature_net.cc
   graph_features.cc
+  identity_term.cc
   keras_features.cc
   state_dict.cc
   strotss.cc

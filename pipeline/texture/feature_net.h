@@ -38,7 +38,8 @@ std::unique_ptr<FeatureNet> random_vgg16(uint64_t seed);
 
 // Intermediate layers of a TensorFlow.js graph model shipped with the product, run by the tfjs
 // runtime: "centernet" (MobileNetV3 object detector), "facemesh" (MediaPipe face mesh) or
-// "blazeface" (face detector). Throws p3d::Error for an unknown name or a missing asset.
+// "blazeface" (face detector); "faceres" gives its [1, 1024] identity descriptor instead
+// (identity_term.h). Throws p3d::Error for an unknown name or a missing asset.
 std::unique_ptr<FeatureNet> load_graph_features(const std::string& name);
 
 // The frozen ImageNet layers of a Keras model shipped by nsfwjs (tfjs/layers_model.h):

@@ -59,6 +59,8 @@ const std::map<std::string, GraphSpec>& graph_specs() {
          "StatefulPartitionedCall/functional_1/re_lu_13/Relu",
          "StatefulPartitionedCall/functional_1/re_lu_18/Relu",
          "StatefulPartitionedCall/functional_1/re_lu_22/Relu"}}},
+      // Not a style network: its one output is the identity descriptor (identity_term.h).
+      {"faceres", {"faceres", 255.0, 0.0, {"global_pooling/Mean"}}},
   };
   return specs;
 }
@@ -74,8 +76,10 @@ class GraphFeatures : public FeatureNet {
     const torch::Tensor nhwc = (image * spec_.scale + spec_.offset).permute({0, 2, 3, 1});
     const auto out = model_->run({{input_, nhwc.contiguous()}}, spec_.layers);
     std::vector<torch::Tensor> layers;
-    for (const std::string& layer : spec_.layers)
-      layers.push_back(out.at(layer).permute({0, 3, 1, 2}));
+    for (const std::string& layer : spec_.layers) {
+      const torch::Tensor& t = out.at(layer);
+      layers.push_back(t.dim() == 4 ? t.permute({0, 3, 1, 2}) : t);  // pooled outputs are [1, C]
+    }
     return layers;
   }
   std::string name() const override { return name_; }
@@ -130,8 +134,9 @@ std::shared_ptr<const tfjs::GraphModel> load_any_size(const std::filesystem::pat
 std::unique_ptr<FeatureNet> load_graph_features(const std::string& name) {
   const auto it = graph_specs().find(name);
   if (it == graph_specs().end()) {
-    throw Error(ErrorCode::kInvalidArgument,
-                "feature network '" + name + "' is unknown (centernet, facemesh, blazeface)");
+    throw Error(
+        ErrorCode::kInvalidArgument,
+        "feature network '" + name + "' is unknown (centernet, facemesh, blazeface, faceres)");
   }
   // asset_path verifies checksums; the weights are read from beside model.json.
   core::asset_path(it->second.asset + "_bin");

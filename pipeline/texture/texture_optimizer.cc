@@ -4,6 +4,7 @@
 #include <random>
 #include <string>
 
+#include "pipeline/texture/identity_term.h"
 #include "pipeline/texture/strotss.h"
 #include "proto/error.h"
 
@@ -68,8 +69,12 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
   }
   if (views.empty()) throw Error(ErrorCode::kInvalidArgument, "texture: no views to optimise");
   if (s.iterations < 1 || s.samples < 2 || s.style_samples < 2 || s.resample_every < 1 ||
-      s.detail_levels < 0 || s.detail_levels >= s.pyramid_levels || s.snapshot_every < 0) {
+      s.detail_levels < 0 || s.detail_levels >= s.pyramid_levels || s.snapshot_every < 0 ||
+      s.identity.every < 1 || s.identity.weight < 0) {
     throw Error(ErrorCode::kInvalidArgument, "texture: bad optimiser settings");
+  }
+  for (const size_t v : s.identity.views) {
+    if (v >= views.size()) throw Error(ErrorCode::kInvalidArgument, "texture: bad identity view");
   }
   std::mt19937_64 rng(s.seed);
   const torch::Tensor background = torch::full({3}, 0.5f);
@@ -139,12 +144,27 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
     return maps;
   };
 
+  // The identity term's targets: each of its views' descriptor with the content texture.
+  const IdentityGuide& identity = s.identity;
+  std::vector<torch::Tensor> identity_targets(views.size());
+  if (identity.active()) {
+    torch::NoGradGuard no_grad;
+    for (const size_t v : identity.views) {
+      identity_targets[v] =
+          identity_descriptor(*identity.net, render_view(content_texture, views[v], background));
+    }
+  }
+
   std::uniform_int_distribution<size_t> pick(0, views.size() - 1);
+  std::uniform_int_distribution<size_t> pick_identity(
+      0, identity.views.empty() ? 0 : identity.views.size() - 1);
   std::vector<torch::Tensor> locations(views.size());
   for (int it = 0; it < s.iterations; ++it) {
     if (cancel && cancel->load()) throw Error(ErrorCode::kCanceled, "texture: canceled");
-    // The frontal view (first) opens the run; afterwards views are drawn at random.
-    const size_t v = it == 0 ? 0 : pick(rng);
+    // The frontal view (first) opens the run; afterwards views are drawn at random, from the
+    // identity term's views on its iterations.
+    const bool with_identity = identity.active() && it % identity.every == 0;
+    const size_t v = it == 0 ? 0 : with_identity ? identity.views[pick_identity(rng)] : pick(rng);
     const ViewSampler& view = views[v];
     if (it % s.resample_every == 0) {
       for (auto& l : locations) l = torch::Tensor();
@@ -173,15 +193,21 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
     const torch::Tensor output_columns = sample_hypercolumns(maps, where, h, w);
     const StrotssTerms loss = strotss_loss(output_columns, content_columns, style_target,
                                            s.content_weight, s.style_weight, s.precision);
+    torch::Tensor total = loss.total;
     const Clock::time_point t3 = Clock::now();
-    loss.total.backward();
+    if (with_identity && identity_targets[v].defined()) {
+      total = total + identity.weight * identity_loss(*identity.net, stylized, identity_targets[v]);
+    }
+    const Clock::time_point t3b = Clock::now();
+    total.backward();
     const Clock::time_point t4 = Clock::now();
     optimizer.step();
     if (timings) {
       timings->render += seconds_between(t0, t1);
       timings->features += seconds_between(t1, t2);
       timings->loss += seconds_between(t2, t3);
-      timings->backward += seconds_between(t3, t4);
+      timings->identity += seconds_between(t3, t3b);
+      timings->backward += seconds_between(t3b, t4);
       timings->step += seconds_between(t4, Clock::now());
     }
     if (progress) progress(it + 1, s.iterations);

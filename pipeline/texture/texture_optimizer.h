@@ -18,6 +18,18 @@
 
 namespace p3d::texture {
 
+// The identity term (identity_term.h) as the optimiser applies it: every `every`-th iteration
+// draws its view from `views` (indices into the view bank) and adds weight * (1 - cos) of the
+// stylized view's faceres descriptor against the content view's. Off without a network or
+// views, or at weight 0.
+struct IdentityGuide {
+  const FeatureNet* net = nullptr;
+  std::vector<size_t> views;
+  double weight = 0;
+  int every = 1;
+  bool active() const { return net && !views.empty() && weight > 0; }
+};
+
 struct OptimizerSettings {
   int iterations = 200;
   // Adam, on texture values in [0, 1]. Not the paper's RMSprop: its square average starts at
@@ -36,6 +48,7 @@ struct OptimizerSettings {
   double content_weight = 1.0;  // cw of the STROTSS total
   double style_weight = 1.0;
   Precision precision = Precision::kFloat32;  // the loss's matrix products (strotss.h)
+  IdentityGuide identity;
   uint64_t seed = 0;
 };
 

@@ -16,6 +16,7 @@
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
 #include "pipeline/texture/feature_net.h"
+#include "pipeline/texture/identity_term.h"
 #include "pipeline/texture/texture_optimizer.h"
 #include "proto/error.h"
 
@@ -33,6 +34,13 @@ using core::seconds_since;
 // Obama x Picasso).
 constexpr double kContentScale = 2.0;
 constexpr double kStyleScale = 2.0;
+// The identity term: its loss weight at content 1, its views (near-frontal, where faceres
+// reads faces best) and how often it runs (its forward and backward through faceres cost about
+// an iteration's worth).
+constexpr double kIdentityScale = 1.0;
+constexpr double kIdentityMaxYaw = 15.0;
+constexpr double kIdentityMaxPitch = 15.0;
+constexpr int kIdentityEvery = 2;
 
 void require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, message);
@@ -50,6 +58,10 @@ std::shared_ptr<const FeatureNet> feature_net_for(const std::string& resolved) {
   const bool softmax = base.size() > suffix.size() &&
                        base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0;
   if (softmax) base.resize(base.size() - suffix.size());
+  if (base == "faceres") {
+    throw Error(ErrorCode::kInvalidArgument,
+                "feature network 'faceres' is the identity network, not a style network");
+  }
   std::unique_ptr<FeatureNet> net;
   if (base.rfind("vgg16:", 0) == 0) {
     net = load_vgg16(base.substr(6));
@@ -137,6 +149,7 @@ void TextureStageOptions::Check() const {
   require(view_count >= 1 && view_count <= 256, "view_count: must be in [1, 256]");
   require(style_weight >= 0 && style_weight <= 10, "style_weight: must be in [0, 10]");
   require(content_weight >= 0 && content_weight <= 10, "content_weight: must be in [0, 10]");
+  require(identity_weight >= 0 && identity_weight <= 10, "identity_weight: must be in [0, 10]");
   require(learning_rate > 0 && learning_rate <= 1, "learning_rate: must be in (0, 1]");
   require(samples >= 16 && samples <= 16384, "samples: must be in [16, 16384]");
   require(style_samples >= 16 && style_samples <= 65536, "style_samples: must be in [16, 65536]");
@@ -157,6 +170,7 @@ nlohmann::json texture_options_json(const TextureStageOptions& o) {
           {"detail_levels", o.detail_levels},
           {"style_weight", o.style_weight},
           {"content_weight", o.content_weight},
+          {"identity_weight", o.identity_weight},
           {"optimizer", "adam"},
           {"learning_rate", o.learning_rate},
           {"flat", o.flat}};
@@ -256,10 +270,14 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   render_options.texture_width = t;
   render_options.texture_height = t;
   std::vector<ViewSampler> views;
+  std::vector<size_t> identity_views;  // none for the flat chart: it is not a picture of a face
   if (options.flat) {
     views.push_back(flat_view_sampler(mesh, options.view_size));
   } else {
     for (const ViewAngle& a : draw_view_angles(options.view_count, options.seed)) {
+      if (std::abs(a.yaw_deg) <= kIdentityMaxYaw && std::abs(a.pitch_deg) <= kIdentityMaxPitch) {
+        identity_views.push_back(views.size());
+      }
       const render::Camera camera =
           render::orbit_camera(mesh, a.yaw_deg, a.pitch_deg, options.view_size, options.view_size);
       const render::RenderBuffers buffers = render::render(mesh, camera, render_options);
@@ -289,6 +307,17 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   s.precision = resolve_precision(options.precision);
   result.precision = precision_name(s.precision);
   s.seed = options.seed;
+  std::shared_ptr<const FeatureNet> faceres;
+  if (options.identity_weight > 0 && options.content_weight > 0 && !identity_views.empty()) {
+    faceres = identity_network();
+    s.identity.net = faceres.get();
+    s.identity.views = identity_views;
+    s.identity.weight = kIdentityScale * options.content_weight * options.identity_weight;
+    s.identity.every = kIdentityEvery;
+    result.identity_loss_weight = s.identity.weight;
+    result.identity_views = static_cast<int>(identity_views.size());
+    result.identity_every = kIdentityEvery;
+  }
   result.texels_per_pixel = texels_per_pixel(views[0], t);
   result.detail_levels =
       options.detail_levels >= 0

@@ -26,6 +26,9 @@ struct TextureStageOptions {
   bool flat = false;
   double style_weight = 1.0;  // user scale; the STROTSS weights are 2x these (texture_stage.cc)
   double content_weight = 1.0;
+  // Scale of the identity term (identity_term.h), which content_weight also scales, as the
+  // likeness control should; 0 = off (as before the term existed, for comparison).
+  double identity_weight = 1.0;
   double learning_rate = 0.01;  // Adam (texture_optimizer.h)
   int samples = 1024;           // output locations per iteration
   int style_samples = 5000;
@@ -75,8 +78,9 @@ std::vector<ViewAngle> draw_view_angles(int count, uint64_t seed);
 // Where an optimisation's time went, summed over its iterations (seconds): the texture
 // lookup of the view, the feature network's forward pass, the hypercolumns and the loss, the
 // backward pass through all of them, and the Adam step.
+// `identity` is the identity term's forward pass (its backward is in `backward`).
 struct OptimizeTimings {
-  double render = 0, features = 0, loss = 0, backward = 0, step = 0;
+  double render = 0, features = 0, loss = 0, backward = 0, step = 0, identity = 0;
 };
 
 struct TextureStageResult {
@@ -85,7 +89,11 @@ struct TextureStageResult {
   std::string precision;        // the loss's products as run: "float32" or "bfloat16"
   int detail_levels = 0;        // as resolved from the options
   double texels_per_pixel = 0;  // of the frontal view (texture_lookup.h)
-  double view_seconds = 0;      // rasterising the view bank
+  // The identity term as run: its loss weight, its views in the bank, one iteration in `every`.
+  double identity_loss_weight = 0;
+  int identity_views = 0;
+  int identity_every = 0;
+  double view_seconds = 0;  // rasterising the view bank
   double style_seconds = 0;
   double optimize_seconds = 0;
   OptimizeTimings optimize_parts;

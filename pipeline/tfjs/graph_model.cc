@@ -291,6 +291,19 @@ Exec binary(torch::Tensor (*f)(const torch::Tensor&, const torch::Tensor&)) {
   return [f](const Tensors& in) { return Tensors{f(in[0], in[1])}; };
 }
 
+// Maximum (or Minimum) of a tensor and a scalar constant is a clamp: the same values, and a
+// backward pass that is one mask instead of minimum's and maximum's tie-splitting gradients
+// (ReLU6 as clip_by_value in faceres was a tenth of its backward time).
+Exec clamp_or_binary(Builder& b, bool maximum) {
+  b.need_inputs(2);
+  if (const std::optional<torch::Tensor> c = b.constant(1); c && c->numel() == 1) {
+    const double v = c->to(torch::kDouble).item<double>();
+    if (maximum) return [v](const Tensors& in) { return Tensors{in[0].clamp_min(v)}; };
+    return [v](const Tensors& in) { return Tensors{in[0].clamp_max(v)}; };
+  }
+  return binary(maximum ? torch::maximum : torch::minimum);
+}
+
 // Conv2D, _FusedConv2D, DepthwiseConv2dNative and FusedDepthwiseConv2dNative. The filter (and
 // bias, Prelu slopes) are converted once to torch's layout; the NHWC input is viewed as a
 // channels-last NCHW tensor, so no copy happens on the way in or out.
@@ -524,8 +537,8 @@ const std::map<std::string, OpFactory>& op_table() {
       return binary([](const torch::Tensor& a, const torch::Tensor& c) { return a / c; });
     };
     t["Div"] = t["RealDiv"];
-    t["Minimum"] = [](Builder&) { return binary(torch::minimum); };
-    t["Maximum"] = [](Builder&) { return binary(torch::maximum); };
+    t["Minimum"] = [](Builder& b) { return clamp_or_binary(b, false); };
+    t["Maximum"] = [](Builder& b) { return clamp_or_binary(b, true); };
     t["FloorDiv"] = [](Builder&) {
       return binary(
           [](const torch::Tensor& a, const torch::Tensor& c) { return torch::div(a, c, "floor"); });

@@ -186,4 +186,43 @@ TEST_F(EvalCommand, ScoresEveryPairRecordsFailuresAndDrawsStrips) {
             cv::imread((again / "pairs" / "grace_hopper__messi5.png").string()).cols);
 }
 
+TEST_F(EvalCommand, LikenessSweepPlotsStyleAndIdentityAgainstTheControl) {
+  if (!have_photos()) GTEST_SKIP() << "test photos not installed (deploy/install_test_data.sh)";
+  fs::copy_file(kPhotos / "grace_hopper.jpg", root_ / "content" / "grace_hopper.jpg");
+  fs::copy_file(kPhotos / "astronaut.png", root_ / "content" / "astronaut.png");
+  fs::copy_file(kPhotos / "messi5.jpg", root_ / "style" / "messi5.jpg");
+  const fs::path out = root_ / "out";
+  const std::string base = "eval" + dirs() + " --out " + out.string() + " --preset fast" + kTiny;
+  for (const char* bad : {"1", "2,1", "0.5,x", "0,1", "1,11"}) {
+    const ProcessResult r = p3d::testing::run_portrait3d(base + " --likeness-sweep " + bad, kEnv);
+    EXPECT_EQ(r.status, 1) << bad;
+    EXPECT_NE(r.output.find("[invalid_argument]: "), std::string::npos) << bad << r.output;
+  }
+  const ProcessResult r =
+      p3d::testing::run_portrait3d(base +
+                                       " --iterations 16 --pair grace_hopper:messi5 --pair "
+                                       "astronaut:messi5 --likeness-sweep 0.1,4",
+                                   kEnv);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("content_weight 0.1"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("[likeness 4] [eval 2/2]"), std::string::npos) << r.output;
+  const json tradeoff = read_json(out / "tradeoff.json");
+  EXPECT_EQ(tradeoff["control"], "content_weight");
+  ASSERT_EQ(tradeoff["points"].size(), 2u);
+  for (const json& point : tradeoff["points"]) {
+    const json report = read_json(out / point["report"].get<std::string>());
+    EXPECT_EQ(report["parameters"]["params"]["content_weight"], point["content_weight"]);
+    EXPECT_EQ(report["summary"]["ours"], point["ours"]);
+    EXPECT_FALSE(report["summary"].contains("strotss_2d"));
+  }
+  // More likeness keeps the photo's face closer; less lets the style in.
+  const json& low = tradeoff["points"][0]["ours"];
+  const json& high = tradeoff["points"][1]["ours"];
+  EXPECT_GT(high["identity_cos_mean"].get<double>(), low["identity_cos_mean"].get<double>());
+  EXPECT_GT(high["style_distance_mean"].get<double>(), low["style_distance_mean"].get<double>());
+  const cv::Mat plot = cv::imread((out / "tradeoff.png").string());
+  ASSERT_FALSE(plot.empty());
+  EXPECT_GT(plot.cols, plot.rows);
+}
+
 }  // namespace

@@ -174,7 +174,10 @@ TEST(FeatureNet, GraphModelLayersAreMultiScaleAndDifferentiable) {
     sum.backward();
     EXPECT_GT(image.grad().abs().sum().item<double>(), 0.0) << name;
   }
-  EXPECT_THROW(load_graph_features("faceres"), Error);  // reserved for measuring identity
+  // faceres gives its identity descriptor (identity_term.h), not feature maps.
+  const auto faceres = load_graph_features("faceres")->features(torch::rand({1, 3, 224, 224}));
+  ASSERT_EQ(faceres.size(), 1u);
+  EXPECT_EQ(faceres[0].numel(), 1024);
 }
 
 }  // namespace

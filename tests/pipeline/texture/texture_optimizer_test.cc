@@ -8,6 +8,7 @@
 #include <cmath>
 #include <tuple>
 
+#include "pipeline/texture/identity_term.h"
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
 
@@ -203,6 +204,46 @@ TEST(Optimizer, RejectsUnusableInput) {
   EXPECT_THROW(run(p), Error);
   p = tiny_problem();
   p.content = torch::rand({1, 3, 60, 60});  // not divisible by 2^3
+  EXPECT_THROW(run(p), Error);
+}
+
+TEST(Optimizer, IdentityGuideKeepsTheContentViewsFaceDescriptor) {
+  std::shared_ptr<const FeatureNet> faceres;
+  try {
+    faceres = identity_network();
+  } catch (const Error& e) {
+    if (e.code() == ErrorCode::kAssetMissing) GTEST_SKIP() << e.what();
+    throw;
+  }
+  Problem p = tiny_problem();
+  // A content texture with a face-like layout (dark eyes and mouth on skin), so that faceres
+  // has something to keep while the style turns it red.
+  using torch::indexing::Slice;
+  p.content = torch::tensor({0.8f, 0.65f, 0.55f}).view({1, 3, 1, 1}).repeat({1, 1, 64, 64});
+  for (const int x : {18, 40})
+    p.content.index_put_({0, Slice(), Slice(20, 26), Slice(x, x + 6)}, 0.1f);
+  p.content.index_put_({0, Slice(), Slice(42, 46), Slice(24, 40)}, 0.3f);
+  p.views = {whole_texture_view(48), whole_texture_view(40)};
+  p.settings.iterations = 30;
+  const auto cosine_to_content = [&](const torch::Tensor& texture) {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor bg = torch::full({3}, 0.5f);
+    return 1.0 -
+           identity_loss(*faceres, render_view(texture, p.views[0], bg),
+                         identity_descriptor(*faceres, render_view(p.content, p.views[0], bg)))
+               .item<double>();
+  };
+  const torch::Tensor plain = run(p);
+  p.settings.identity.net = faceres.get();
+  p.settings.identity.views = {0, 1};
+  p.settings.identity.weight = 0;  // off: the same run as without the guide
+  EXPECT_TRUE(torch::equal(run(p), plain));
+  p.settings.identity.weight = 4;
+  p.settings.identity.every = 1;
+  const torch::Tensor guided = run(p);
+  const double without = cosine_to_content(plain), with = cosine_to_content(guided);
+  EXPECT_GT(with, without + 0.5 * (1.0 - without)) << without << " -> " << with;
+  p.settings.identity.views = {5};  // not a view of the bank
   EXPECT_THROW(run(p), Error);
 }
 
