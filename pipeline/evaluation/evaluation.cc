@@ -16,6 +16,7 @@
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/result_views.h"
 #include "pipeline/scoring/descriptors.h"
+#include "pipeline/scoring/recognition_net.h"
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
 
@@ -43,7 +44,8 @@ constexpr std::array<Method, kMethodCount> kMethods = {
 const char* const kEvaluationNote =
     "top-1: the own reference among it and the 4 references most similar to it; seconds: "
     "geometry only = the geometry stage, 2D STROTSS and ours = the geometry stage + their "
-    "texture stage";
+    "texture stage; identity_check: the same framing scored by a second face recogniser "
+    "(dlib's ResNet as @vladmandic/face-api ships it, 128-d) that no loss optimises";
 
 std::string stem(const fs::path& file) {
   return file.stem().string();
@@ -64,6 +66,7 @@ struct PairRun {
   bool ok = false;
   cv::Mat strip;  // its picture, for eval.png
   std::array<scoring::RenderDescriptors, kMethodCount> methods;
+  std::array<std::vector<float>, kMethodCount> checks;  // scoring::recognition_descriptor
 };
 
 ResultView named(ResultView view, const std::string& name) {
@@ -92,6 +95,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
               const geometry::GeometryOptions& geo_options,
               const texture::TextureStageOptions& tex_options,
               std::optional<std::vector<float>>& content_identity,
+              std::optional<std::vector<float>>& content_check,
               std::optional<std::vector<float>>& style_reference, bool with_2d,
               ArtifactWriter& writer, const EvalLogFn& stage) {
   json seconds;
@@ -123,6 +127,10 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   stage("scoring");
   start = Clock::now();
   if (!content_identity) content_identity = scoring::content_identity(content, geo.content_mesh);
+  if (!content_check) {
+    content_check = scoring::recognition_descriptor(
+        scoring::frontal_photo_face(content, geo.content_mesh, scoring::kScoreSize));
+  }
   if (!style_reference) style_reference = scoring::artwork_style(style, geo.style.landmarks);
   std::array<std::vector<ResultView>, kMethodCount> views;
   views[kGeometryOnly] = pipeline::render_result_views(geo.mesh, geo.texture, scoring::kScoreSize);
@@ -134,6 +142,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
     if (views[m].empty()) continue;  // a method that did not run
     const ResultView& frontal = views[m].at(0);
     run.methods[m] = scoring::describe_render(frontal.image, frontal.coverage);
+    run.checks[m] = scoring::recognition_descriptor(frontal.image);
   }
   seconds["scoring"] = seconds_since(start);
 
@@ -249,6 +258,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
 
   ArtifactWriter writer(options.out_dir);
   std::vector<std::optional<std::vector<float>>> identities(contents.size());
+  std::vector<std::optional<std::vector<float>>> checks(contents.size());
   std::vector<std::optional<std::vector<float>>> style_descriptors(styles.size());
   std::vector<PairRun> runs;
   for (size_t k = 0; k < pairs.size(); ++k) {
@@ -266,7 +276,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
     const auto pair_start = Clock::now();
     try {
       run_pair(run, contents[run.content], styles[run.style], geo_options, tex_options,
-               identities[run.content], style_descriptors[run.style], options.with_2d, writer, say);
+               identities[run.content], checks[run.content], style_descriptors[run.style],
+               options.with_2d, writer, say);
       char took[32];
       std::snprintf(took, sizeof took, "%.1f s", seconds_since(pair_start));
       say(std::string("done in ") + took);
@@ -280,10 +291,11 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   }
 
   const Pool content_pool = make_pool(identities, scoring::cosine_similarity);
+  const Pool check_pool = make_pool(checks, scoring::cosine_similarity);
   const Pool style_pool = make_pool(style_descriptors, scoring::style_similarity);
   struct Totals {
-    int n = 0, identity_hits = 0, style_hits = 0;
-    double identity_cos = 0, style_distance = 0, seconds = 0;
+    int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0;
+    double identity_cos = 0, check_cos = 0, style_distance = 0, seconds = 0;
   };
   std::array<Totals, kMethodCount> totals;
   std::vector<cv::Mat> strips;
@@ -297,17 +309,22 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
           geometry + seconds["texture_ours"].get<double>()};
       for (int m = 0; m < kMethodCount; ++m) {
         if (m == kFlat && !options.with_2d) continue;
-        bool identity_hit = false, style_hit = false;
+        bool identity_hit = false, check_hit = false, style_hit = false;
         const json identity = score(run.methods[m].identity, run.content, identities, content_pool,
                                     contents, scoring::cosine_similarity, identity_hit);
+        const json check = score(run.checks[m], run.content, checks, check_pool, contents,
+                                 scoring::cosine_similarity, check_hit);
         const json style = score(run.methods[m].style, run.style, style_descriptors, style_pool,
                                  styles, scoring::style_similarity, style_hit);
-        run.record["methods"][kMethods[m].key] = {{"identity", identity}, {"style", style}};
+        run.record["methods"][kMethods[m].key] = {
+            {"identity", identity}, {"identity_check", check}, {"style", style}};
         Totals& t = totals[m];
         ++t.n;
         t.identity_cos += identity["similarity"].get<double>();
         t.style_distance -= style["similarity"].get<double>();
         t.identity_hits += identity_hit;
+        t.check_cos += check["similarity"].get<double>();
+        t.check_hits += check_hit;
         t.style_hits += style_hit;
         t.seconds += method_seconds[m];
       }
@@ -325,6 +342,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
                                 {"pairs", t.n},
                                 {"identity_cos_mean", t.identity_cos / n},
                                 {"identity_top1", t.identity_hits / n},
+                                {"identity_check_cos_mean", t.check_cos / n},
+                                {"identity_check_top1", t.check_hits / n},
                                 {"style_top1", t.style_hits / n},
                                 {"style_distance_mean", t.style_distance / n},
                                 {"seconds", t.seconds}};
@@ -359,16 +378,18 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
 std::string summary_table(const json& report) {
   std::string table;
   char line[160];
-  std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %15s %10s\n", "method", "pairs",
-                "identity cos", "identity top-1", "style top-1", "style distance", "seconds");
+  std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %12s %15s %10s\n", "method", "pairs",
+                "identity cos", "identity top-1", "check top-1", "style top-1", "style distance",
+                "seconds");
   table += line;
   for (const Method& m : kMethods) {
     if (!report.at("summary").contains(m.key)) continue;
     const json& s = report.at("summary").at(m.key);
-    std::snprintf(line, sizeof line, "%-14s %6d %13.3f %15.3f %12.3f %15.3f %10.1f\n", m.label,
-                  s.at("pairs").get<int>(), s.at("identity_cos_mean").get<double>(),
-                  s.at("identity_top1").get<double>(), s.at("style_top1").get<double>(),
-                  s.at("style_distance_mean").get<double>(), s.at("seconds").get<double>());
+    std::snprintf(line, sizeof line, "%-14s %6d %13.3f %15.3f %12.3f %12.3f %15.3f %10.1f\n",
+                  m.label, s.at("pairs").get<int>(), s.at("identity_cos_mean").get<double>(),
+                  s.at("identity_top1").get<double>(), s.at("identity_check_top1").get<double>(),
+                  s.at("style_top1").get<double>(), s.at("style_distance_mean").get<double>(),
+                  s.at("seconds").get<double>());
     table += line;
   }
   std::snprintf(line, sizeof line,

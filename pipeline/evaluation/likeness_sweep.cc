@@ -69,7 +69,7 @@ json run_likeness_sweep(const EvalOptions& options, const std::vector<double>& w
 cv::Mat tradeoff_plot(const json& tradeoff) {
   const json& points = tradeoff.at("points");
   if (points.size() < 2) throw Error(ErrorCode::kInvalidArgument, "trade-off plot: too few points");
-  const int width = 720, height = 440, left = 64, right = 190, top = 40, bottom = 56;
+  const int width = 760, height = 440, left = 64, right = 230, top = 40, bottom = 56;
   cv::Mat image(height, width, CV_8UC3, cv::Scalar::all(255));
   const double x0 = std::log2(points.front().at("content_weight").get<double>());
   const double x1 = std::log2(points.back().at("content_weight").get<double>());
@@ -101,6 +101,7 @@ cv::Mat tradeoff_plot(const json& tradeoff) {
       std::to_string(points.front().at("ours").at("pairs").get<int>()) + " pairs";
   cv::putText(image, title, {left, 24}, font, 0.55, ink, 1, cv::LINE_AA);
   const Series series[] = {{"identity_top1", "identity top-1", {200, 90, 20}, 3},
+                           {"identity_check_top1", "identity top-1, 2nd net", {60, 160, 60}, 2},
                            {"style_top1", "style top-1", {20, 110, 230}, 3},
                            {"identity_cos_mean", "identity cosine", {230, 170, 110}, 1},
                            {"style_distance_mean", "style distance", {110, 170, 240}, 1}};

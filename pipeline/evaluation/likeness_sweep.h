@@ -20,8 +20,9 @@ namespace p3d::evaluation {
 nlohmann::json run_likeness_sweep(const EvalOptions& options, const std::vector<double>& weights,
                                   const EvalLogFn& log = {});
 
-// The plot of a tradeoff.json: identity top-1 and style top-1 (solid), identity cosine and
-// style distance means (thin) against the likeness control on a log axis, each point labelled.
+// The plot of a tradeoff.json: identity top-1 (faceres and the second recogniser) and style
+// top-1 (thick), identity cosine and style distance means (thin) against the likeness control on
+// a log axis.
 cv::Mat tradeoff_plot(const nlohmann::json& tradeoff);
 
 }  // namespace p3d::evaluation

@@ -1,4 +1,5 @@
 #include "pipeline/tfjs/tf_conventions.h"
+#include "pipeline/tfjs/weights_file.h"
 
 #include <algorithm>
 #include <cstring>
@@ -121,6 +122,10 @@ std::map<std::string, torch::Tensor> read_weights(const Json& manifest,
     }
   }
   return weights;
+}
+
+std::map<std::string, torch::Tensor> read_weights_file(const std::filesystem::path& manifest) {
+  return read_weights(read_model_json(manifest), manifest.parent_path());
 }
 
 }  // namespace p3d::tfjs

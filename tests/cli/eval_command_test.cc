@@ -125,6 +125,11 @@ TEST_F(EvalCommand, ScoresEveryPairRecordsFailuresAndDrawsStrips) {
       EXPECT_LE(identity, 1.0 + 1e-9);
       EXPECT_LE(m["style"]["similarity"].get<double>(), 0.0);
       EXPECT_EQ(m["identity"]["choices"].size(), 2u);  // both contents
+      const double check = m["identity_check"]["similarity"];
+      EXPECT_GT(check, -1.0);
+      EXPECT_LE(check, 1.0 + 1e-9);
+      EXPECT_NE(check, identity);  // another network
+      EXPECT_EQ(m["identity_check"]["choices"].size(), 2u);
       EXPECT_EQ(m["style"]["choices"].size(), 1u);
       EXPECT_TRUE(m["style"]["top1"].get<bool>());  // the only choice
     }
@@ -139,7 +144,8 @@ TEST_F(EvalCommand, ScoresEveryPairRecordsFailuresAndDrawsStrips) {
     const json& s = report["summary"][method];
     EXPECT_EQ(s["pairs"], 2);
     EXPECT_GT(s["identity_cos_mean"].get<double>(), 0.0);
-    for (const char* rate : {"identity_top1", "style_top1"}) {
+    EXPECT_GT(s["identity_check_cos_mean"].get<double>(), 0.0);
+    for (const char* rate : {"identity_top1", "identity_check_top1", "style_top1"}) {
       EXPECT_GE(s[rate].get<double>(), 0.0);
       EXPECT_LE(s[rate].get<double>(), 1.0);
     }
