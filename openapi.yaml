@@ -498,7 +498,17 @@ components:
         preset: {type: string, enum: [fast, default, high], default: default}
         seed: {type: integer, minimum: 0, default: 0}
         style_weight: {type: number, minimum: 0, maximum: 10, default: 1}
-        content_weight: {type: number, minimum: 0, maximum: 10, default: 1}
+        content_weight:
+          type: number
+          minimum: 0
+          maximum: 10
+          default: 1
+          description: >-
+            Likeness to the photo: the weight of the texture loss's content term and of its
+            identity term (the person's face descriptor kept in near-frontal views). Higher
+            keeps the person more recognisable and takes less of the artwork's style; lower the
+            reverse. `portrait3d eval --likeness-sweep` measures the trade-off (README,
+            "Likeness under strong styles").
         geometry_scale: {type: number, minimum: 0, maximum: 2, default: 1}
         iterations: {type: integer, minimum: 1, maximum: 5000}
         view_size: {type: integer, minimum: 64, maximum: 1024}
