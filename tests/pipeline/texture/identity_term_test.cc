@@ -125,33 +125,5 @@ TEST(IdentityTerm, GradientMatchesFiniteDifferences) {
   EXPECT_LT(identity_loss(*net, image - step * grad, target).item<double>(), loss.item<double>());
 }
 
-TEST(IdentityTerm, IsNotAStyleNetwork) {
-  const auto net = faceres_or_skip();
-  if (!net) GTEST_SKIP() << "faceres asset not installed";
-  TextureStageOptions o;
-  o.iterations = 1;
-  o.view_size = 64;
-  o.texture_size = 128;
-  o.view_count = 1;
-  o.feature_net = "faceres";
-  render::Mesh m;
-  m.vertices.resize(4, 3);
-  m.vertices << 0, 0, 0, 100, 0, 0, 100, 100, 0, 0, 100, 0;
-  m.faces.resize(2, 3);
-  m.faces << 0, 2, 1, 0, 3, 2;
-  m.uv.resize(4, 2);
-  m.uv << 0, 0, 1, 0, 1, 1, 0, 1;
-  Landmarks68 points;
-  for (int i = 0; i < 68; ++i) points.push_back({20.0 + i % 8 * 8, 20.0 + i / 8 * 7});
-  const cv::Mat img(100, 100, CV_8UC3, cv::Scalar::all(128));
-  try {
-    run_texture_stage(m, img, img, points, o, {}, nullptr);
-    FAIL() << "faceres accepted as a style network";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
-    EXPECT_NE(std::string(e.what()).find("identity"), std::string::npos) << e.what();
-  }
-}
-
 }  // namespace
 }  // namespace p3d::texture

@@ -336,6 +336,41 @@ TEST(TextureStage, OptionsAndPresetsAreChecked) {
   EXPECT_THROW(run_texture_stage(quad(), img, img, Landmarks68(5), o, {}, nullptr), Error);
 }
 
+TEST(TextureStage, FaceresIsTheIdentityNetworkNotAStyleNetwork) {
+  TextureStageOptions o = tiny_stage_options(1, 1);
+  o.feature_net = "faceres";
+  const cv::Mat img(100, 100, CV_8UC3, cv::Scalar::all(128));
+  try {
+    run_texture_stage(quad(), img, img, box_landmarks(10, 10, 60), o, {}, nullptr);
+    FAIL() << "faceres accepted as a style network";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("identity"), std::string::npos) << e.what();
+  }
+}
+
+TEST(TextureStage, IdentityTermFollowsTheLikenessControl) {
+  TextureStageOptions o = tiny_stage_options(2, 3);
+  const cv::Mat content(100, 100, CV_8UC3, cv::Scalar(200, 120, 60));
+  const cv::Mat style(80, 80, CV_8UC3, cv::Scalar(20, 40, 200));
+  const auto run_stage = [&] {
+    return run_texture_stage(quad(), content, style, box_landmarks(10, 10, 60), o, {}, nullptr);
+  };
+  TextureStageResult r = run_stage();
+  EXPECT_GE(r.identity_views, 1);  // the frontal view at least
+  EXPECT_EQ(r.identity_every, 2);
+  EXPECT_DOUBLE_EQ(r.identity_loss_weight, 1.0);
+  o.content_weight = 2;
+  EXPECT_DOUBLE_EQ(run_stage().identity_loss_weight, 2.0);
+  o.identity_weight = 0;
+  r = run_stage();
+  EXPECT_EQ(r.identity_views, 0);
+  EXPECT_EQ(r.identity_loss_weight, 0.0);
+  o.identity_weight = 1;
+  o.flat = true;  // the 2D baseline's one view is the texture chart, not a face
+  EXPECT_EQ(run_stage().identity_views, 0);
+}
+
 TEST(TextureStage, ViewAnglesStayInThePaperRange) {
   const auto views = draw_view_angles(50, 3);
   ASSERT_EQ(views.size(), 50u);
