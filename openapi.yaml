@@ -320,7 +320,7 @@ paths:
       - name: name
         in: path
         required: true
-        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png, rig.json, reenactment.webm, animation.json]}
+        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, portrait.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png, rig.json, reenactment.webm, animation.json]}
       - $ref: '#/components/parameters/IfNoneMatch'
       - $ref: '#/components/parameters/Range'
     get:
@@ -510,6 +510,25 @@ components:
             reverse. `portrait3d eval --likeness-sweep` measures the trade-off (README,
             "Likeness under strong styles").
         geometry_scale: {type: number, minimum: 0, maximum: 2, default: 1}
+        portrait:
+          type: boolean
+          default: true
+          description: >-
+            Also make `portrait.png`: the whole photo (long side up to 1024 px, 512 at `fast`)
+            warped as the face's shape changed, the stylized head drawn in at the photo's pose,
+            and the whole picture stylized by the texture's loss (STROTSS) with `style_weight`
+            and `content_weight`, so hair, clothes and background take the style with the face.
+            About 5 s at `default`. A portrait that cannot be made never fails the job:
+            `result.json` `portrait.skipped` says why.
+        portrait_guide_weight:
+          type: number
+          minimum: 0
+          maximum: 10
+          default: 1
+          description: >-
+            How strongly the portrait's face keeps the stylized head drawn into it (a perceptual
+            term towards it, paper section 6.4); 0 lets the whole-picture style repaint the face
+            too.
         iterations: {type: integer, minimum: 1, maximum: 5000}
         view_size: {type: integer, minimum: 64, maximum: 1024}
         texture_size: {type: integer, minimum: 128, maximum: 4096, description: A power of two.}
@@ -654,8 +673,8 @@ components:
         params:
           type: object
           additionalProperties: false
-          required: [preset, seed, style_weight, content_weight, geometry_scale, webhook,
-                     webhook_events_filter]
+          required: [preset, seed, style_weight, content_weight, geometry_scale, portrait,
+                     portrait_guide_weight, webhook, webhook_events_filter]
           properties:
             preset:
               type: object
@@ -674,6 +693,14 @@ components:
             style_weight: {$ref: '#/components/schemas/Range'}
             content_weight: {$ref: '#/components/schemas/Range'}
             geometry_scale: {$ref: '#/components/schemas/Range'}
+            portrait:
+              type: object
+              additionalProperties: false
+              required: [default, choices]
+              properties:
+                default: {type: boolean}
+                choices: {type: array, items: {type: boolean}}
+            portrait_guide_weight: {$ref: '#/components/schemas/Range'}
             webhook:
               type: object
               additionalProperties: false

@@ -19,18 +19,21 @@ namespace {
 int run_eval(Args& args) {
   args.parse({"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations",
               "view-size", "texture-size", "seed", "feature-net", "precision", "style-weight",
-              "content-weight", "identity-weight", "likeness-sweep"},
-             {"no-2d"});
+              "content-weight", "identity-weight", "likeness-sweep", "portrait-guide-weight"},
+             {"no-2d", "no-portrait"});
   if (args.help()) {
     std::cout << "  --pairs N                 the first N of all content x style pairs, "
                  "ordered so every image appears (N >= the larger count; default all)\n"
                  "  --pair CONTENT:STYLE      one pair by file name or stem; repeat for more\n"
                  "  --no-2d                   skip the 2D STROTSS baseline (to compare networks)\n"
+                 "  --no-portrait             skip the whole-picture methods (portrait.png and "
+                 "whole-image 2D STROTSS)\n"
                  "  --identity-weight W       scale of the texture loss's identity term, 0 = off "
                  "(default 1)\n"
                  "  --likeness-sweep W,W,...  run once per likeness (content weight), ascending; "
                  "writes DIR/tradeoff.json and DIR/tradeoff.png (style and identity against it)\n"
-                 "  writes DIR/eval.json, DIR/eval.png and DIR/pairs/<content>__<style>.png\n";
+                 "  writes DIR/eval.json, DIR/eval.png, DIR/pairs/<content>__<style>.png and "
+                 "DIR/pairs/<content>__<style>_portrait.png\n";
     return 0;
   }
   args.expect_positionals(0, 0, "flags only (see --help)");
@@ -53,6 +56,7 @@ int run_eval(Args& args) {
   options.precision = args.value_or("precision", "");
   options.identity_weight = args.double_or("identity-weight", 1.0, 0.0, 10.0);
   options.with_2d = !args.has("no-2d");
+  options.with_portrait = !args.has("no-portrait");
   std::filesystem::create_directories(options.out_dir);
   const auto log = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
   if (const auto sweep = args.value("likeness-sweep")) {
@@ -88,7 +92,7 @@ P3D_COMMAND("eval",
             "...] [--preset fast|default|high] [--iterations N] [--view-size PX] "
             "[--texture-size PX] [--seed N] [--style-weight W] [--content-weight W] "
             "[--feature-net NAME] [--precision auto|float32|bfloat16] [--identity-weight W] "
-            "[--likeness-sweep W,W,...] [--no-2d]",
+            "[--likeness-sweep W,W,...] [--no-2d] [--no-portrait] [--portrait-guide-weight W]",
             "identity and style scores of stylizations vs geometry-only and 2D baselines",
             run_eval);
 

@@ -20,14 +20,29 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 int run_stylize_command(Args& args) {
-  args.parse({"content",         "style",        "out",
-              "preset",          "seed",         "style-weight",
-              "content-weight",  "scale",        "iterations",
-              "view-size",       "texture-size", "content-landmarks",
-              "style-landmarks", "feature-net",  "precision",
-              "profile",         "score-every",  "preview-every",
-              "detail-levels",   "driving",      "identity-weight"},
-             {"no-views"});
+  args.parse({"content",
+              "style",
+              "out",
+              "preset",
+              "seed",
+              "style-weight",
+              "content-weight",
+              "scale",
+              "iterations",
+              "view-size",
+              "texture-size",
+              "content-landmarks",
+              "style-landmarks",
+              "feature-net",
+              "precision",
+              "profile",
+              "score-every",
+              "preview-every",
+              "detail-levels",
+              "driving",
+              "identity-weight",
+              "portrait-guide-weight"},
+             {"no-views", "no-portrait"});
   if (args.help()) return 0;
   args.expect_positionals(0, 0, "flags only (see --help)");
   for (const char* required : {"content", "style", "out"}) {
@@ -69,16 +84,17 @@ int run_stylize_command(Args& args) {
   return 0;
 }
 
-P3D_COMMAND("stylize",
-            "stylize --content PHOTO --style ARTWORK --out DIR [--preset fast|default|high] "
-            "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
-            "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
-            "[--feature-net NAME] [--precision auto|float32|bfloat16] [--score-every N] "
-            "[--preview-every N] [--detail-levels N] [--identity-weight W] [--profile TRACE.json] "
-            "[--no-views] [--driving VIDEO]",
-            "stylize a photo after an artwork: model.glb, texture, views, result.json; with "
-            "--driving, the head animated by the video (reenactment.webm)",
-            run_stylize_command);
+P3D_COMMAND(
+    "stylize",
+    "stylize --content PHOTO --style ARTWORK --out DIR [--preset fast|default|high] "
+    "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
+    "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
+    "[--feature-net NAME] [--precision auto|float32|bfloat16] [--score-every N] "
+    "[--preview-every N] [--detail-levels N] [--identity-weight W] [--profile TRACE.json] "
+    "[--no-views] [--no-portrait] [--portrait-guide-weight W] [--driving VIDEO]",
+    "stylize a photo after an artwork: model.glb, texture, views, portrait.png, result.json; with "
+    "--driving, the head animated by the video (reenactment.webm)",
+    run_stylize_command);
 
 }  // namespace
 }  // namespace p3d::cli

@@ -16,6 +16,7 @@
 #include "pipeline/face/face_detector.h"
 #include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/reenactment/driving_track.h"
 #include "pipeline/reenactment/motion.h"
 #include "pipeline/reenactment/reenactment_clip.h"
@@ -31,9 +32,11 @@ namespace {
 using core::seconds_since;
 using nlohmann::json;
 
-// Share of the job's progress bar each stage covers.
+// Share of the job's progress bar each stage covers (the texture's end without a portrait and
+// with one).
 constexpr double kGeometryEnd = 0.1;
 constexpr double kTextureEnd = 0.95;
+constexpr double kTextureEndBeforePortrait = 0.8;
 // Side of the pictures a client watches a job by: big enough for a page, small enough that
 // encoding one costs a few milliseconds.
 constexpr int kPictureSide = 384;
@@ -67,6 +70,25 @@ class ResultScorer {
     const scoring::Scores s = scoring::score(
         scoring::describe_render(frontal.image, frontal.coverage), identity_, style_);
     return {{"identity_cosine", s.identity_cosine}, {"style_distance", s.style_distance}};
+  }
+
+  // The whole portrait: its face's identity against the photo's, its whole picture's style
+  // against the whole artwork's (and the photo's, for comparison), its landmarks' NME.
+  json score_portrait(const portrait::PortraitResult& p, const cv::Mat& content,
+                      const cv::Mat& style) const {
+    const portrait::PortraitDescriptors d =
+        portrait::describe_portrait(p.image, p.face_mesh, p.target_landmarks);
+    const std::vector<float> artwork = scoring::image_style(style);
+    json j = {{"identity_cosine", scoring::cosine_similarity(d.identity, identity_)},
+              {"style_distance", -scoring::style_similarity(d.style, artwork)},
+              {"photo_style_distance",
+               -scoring::style_similarity(scoring::image_style(content), artwork)}};
+    if (d.landmark_nme) {
+      j["landmark_nme"] = *d.landmark_nme;
+    } else {
+      j["landmark_error"] = d.landmark_error;
+    }
+    return j;
   }
 
  private:
@@ -158,6 +180,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   };
 
   // Geometry: landmarks, translation, deformation, canonical texture.
+  const double texture_end = params.portrait ? kTextureEndBeforePortrait : kTextureEnd;
   auto start = std::chrono::steady_clock::now();
   const cv::Mat content = core::read_image_file(input.content_image, "content image");
   const cv::Mat style = core::read_image_file(input.style_image, "style image");
@@ -242,13 +265,48 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       geo.mesh, geo.texture, style, geo.style.landmarks, tex_options,
       [&](int iteration, int total) {
         report("texture", iteration, total,
-               kGeometryEnd + (kTextureEnd - kGeometryEnd) * iteration / std::max(1, total));
+               kGeometryEnd + (texture_end - kGeometryEnd) * iteration / std::max(1, total));
       },
       &cancel, snapshot);
   // The curve's scoring and the previews ran inside the texture stage; they are counted apart.
   outcome.stage_seconds["texture"] = seconds_since(start) - (scoring_seconds - scoring_before) -
                                      (picture_seconds - pictures_before);
   check_canceled(cancel);
+
+  // The whole portrait. It never fails the job: a skipped one says why in result.json.
+  json portrait_record;
+  if (params.portrait) {
+    start = std::chrono::steady_clock::now();
+    try {
+      const portrait::PortraitOptions options =
+          portrait::job_portrait_options(params, extras.feature_net, extras.precision);
+      const portrait::PortraitResult made = portrait::run_portrait(
+          content, style, geo, tex.texture, options,
+          [&](int iteration, int total) {
+            report("portrait", iteration, total,
+                   texture_end + (kTextureEnd - texture_end) * iteration / std::max(1, total));
+          },
+          &cancel);
+      writer.png("portrait.png", made.image);
+      portrait_record = portrait::portrait_summary(made, options);
+      portrait_record["file"] = "portrait.png";
+      outcome.stage_seconds["portrait"] = seconds_since(start);
+      if (scorer) {
+        const auto t0 = std::chrono::steady_clock::now();
+        try {
+          portrait_record["scores"] = scorer->score_portrait(made, content, style);
+        } catch (const Error& e) {
+          portrait_record["scores"] = {{"error", scoring_error(e)}};
+        }
+        scoring_seconds += seconds_since(t0);
+      }
+    } catch (const Error& e) {
+      if (e.code() == ErrorCode::kCanceled) throw;
+      spdlog::warn("portrait skipped: {}", e.what());
+      portrait_record = {{"skipped", {{"code", error_code_name(e.code())}, {"message", e.what()}}}};
+      outcome.stage_seconds["portrait"] = seconds_since(start);
+    }
+  }
 
   // Export: the model, its texture, rendered views and the records.
   start = std::chrono::steady_clock::now();
@@ -305,6 +363,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       {"pictures", {{"written", live.pictures_written}, {"preview_every", extras.preview_every}}},
   };
   if (driving) result["reenactment"] = reenactment_record;
+  if (params.portrait) result["portrait"] = portrait_record;
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;
   tex_json["precision"] = tex.precision;

@@ -65,10 +65,22 @@ json landmarks_to_json(const Landmarks68& points) {
 
 // At namespace scope, not function-local: worker threads parse params, and a function-local
 // static built after them would be destroyed before them at exit (ASan saw exactly that).
-const std::set<std::string> kKnownParams = {
-    "preset",      "seed",      "style_weight", "content_weight",       "geometry_scale",
-    "iterations",  "view_size", "texture_size", "content_landmarks",    "style_landmarks",
-    "content_box", "style_box", "webhook",      "webhook_events_filter"};
+const std::set<std::string> kKnownParams = {"preset",
+                                            "seed",
+                                            "style_weight",
+                                            "content_weight",
+                                            "geometry_scale",
+                                            "iterations",
+                                            "view_size",
+                                            "texture_size",
+                                            "content_landmarks",
+                                            "style_landmarks",
+                                            "content_box",
+                                            "style_box",
+                                            "webhook",
+                                            "webhook_events_filter",
+                                            "portrait",
+                                            "portrait_guide_weight"};
 
 const char* const kPresets[] = {"fast", "default", "high"};
 
@@ -103,6 +115,8 @@ json job_params_form() {
           {"style_weight", range_control(defaults.style_weight, kWeightRange)},
           {"content_weight", range_control(defaults.content_weight, kWeightRange)},
           {"geometry_scale", range_control(defaults.geometry_scale, kGeometryScaleRange)},
+          {"portrait", {{"default", defaults.portrait}, {"choices", {true, false}}}},
+          {"portrait_guide_weight", range_control(defaults.portrait_guide_weight, kWeightRange)},
           {"webhook", {{"default", nullptr}, {"format", "uri"}, {"schemes", {"http", "https"}}}},
           {"webhook_events_filter",
            {{"default", defaults.webhook_events_filter}, {"choices", kWebhookEvents}}}};
@@ -146,6 +160,14 @@ JobParams parse_job_params(const json& j) {
   if (j.contains("geometry_scale")) {
     p.geometry_scale = number_in(j["geometry_scale"], "geometry_scale", kGeometryScaleRange);
   }
+  if (j.contains("portrait")) {
+    if (!j["portrait"].is_boolean()) bad("portrait", "must be true or false");
+    p.portrait = j["portrait"].get<bool>();
+  }
+  if (j.contains("portrait_guide_weight")) {
+    p.portrait_guide_weight =
+        number_in(j["portrait_guide_weight"], "portrait_guide_weight", kWeightRange);
+  }
   if (j.contains("iterations")) p.iterations = int_in(j["iterations"], "iterations", 1, 5000);
   if (j.contains("view_size")) p.view_size = int_in(j["view_size"], "view_size", 64, 1024);
   if (j.contains("texture_size")) {
@@ -177,7 +199,9 @@ json job_params_to_json(const JobParams& p) {
             {"seed", p.seed},
             {"style_weight", p.style_weight},
             {"content_weight", p.content_weight},
-            {"geometry_scale", p.geometry_scale}};
+            {"geometry_scale", p.geometry_scale},
+            {"portrait", p.portrait},
+            {"portrait_guide_weight", p.portrait_guide_weight}};
   if (p.iterations) j["iterations"] = p.iterations;
   if (p.view_size) j["view_size"] = p.view_size;
   if (p.texture_size) j["texture_size"] = p.texture_size;

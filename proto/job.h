@@ -35,6 +35,10 @@ struct JobParams {
   std::optional<Landmarks68> style_landmarks;
   std::optional<FaceBox> content_box;
   std::optional<FaceBox> style_box;
+  // The whole portrait (portrait.png): made by default; its guide's weight (kWeightRange) pulls
+  // the picture's face towards the stylized head rendered into it.
+  bool portrait = true;
+  double portrait_guide_weight = 1.0;
   // Where the service POSTs the job resource as it changes ("" = nowhere), and on which events
   // (kWebhookEvents; Replicate's names). Checked by parse_job_params as a URL only; whether
   // its host may be called is the server's decision.

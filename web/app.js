@@ -48,6 +48,7 @@ function buildForm() {
   setUpControl('content_weight', p.content_weight, 0.1);
   $('seed').min = p.seed.minimum;
   $('seed').value = p.seed.default;
+  $('portrait').checked = p.portrait.default;
   const u = limits.upload;
   $('limits-help').textContent = `JPEG, PNG or WebP, up to ${formatBytes(u.max_bytes)} and ` +
     `${formatMegapixels(u.max_pixels)}, at least ${u.min_side} pixels a side.`;
@@ -267,6 +268,7 @@ function formParams() {
     geometry_scale: Number($('geometry_scale').value),
     style_weight: Number($('style_weight').value),
     content_weight: Number($('content_weight').value),
+    portrait: $('portrait').checked,
   };
   // Developer knobs of the API, kept out of the form: ?iterations=8&view_size=96 in the URL.
   const query = new URLSearchParams(location.search);
@@ -567,6 +569,26 @@ async function onAnimate() {
   }
 }
 
+// The whole picture, or why it was not made (a job delivers its face result either way).
+function showPortrait(job, record) {
+  const figure = $('portrait-figure');
+  const href = artifactHref(job, 'portrait.png');
+  figure.hidden = !record;
+  if (!record) return;
+  const img = $('portrait-image');
+  img.hidden = !href;
+  if (href) {
+    const s = record.scores;
+    $('portrait-caption').textContent = 'The whole picture' + (s && 'style_distance' in s
+      ? ` (style distance ${s.style_distance.toFixed(2)}, the photo's ${s.photo_style_distance.toFixed(2)})`
+      : '');
+    showPicture(img, href).catch(() => {});
+  } else {
+    $('portrait-caption').textContent =
+      `The whole picture was not made: ${record.skipped?.message || 'no picture'}`;
+  }
+}
+
 async function showResult(job) {
   const watching = current;
   $('result').hidden = false;
@@ -596,6 +618,7 @@ async function showResult(job) {
     p.textContent = text;
     return p;
   }));
+  showPortrait(job, resultJson?.portrait);
   const views = $('views');
   views.replaceChildren();
   for (const view of resultJson?.views || []) {

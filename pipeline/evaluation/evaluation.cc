@@ -14,6 +14,7 @@
 #include "pipeline/core/timing.h"
 #include "pipeline/evaluation/retrieval.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/result_views.h"
 #include "pipeline/scoring/descriptors.h"
 #include "pipeline/scoring/recognition_net.h"
@@ -41,6 +42,14 @@ enum MethodIndex { kGeometryOnly, kFlat, kOurs, kMethodCount };
 constexpr std::array<Method, kMethodCount> kMethods = {
     {{"geometry_only", "geometry only"}, {"strotss_2d", "2D STROTSS"}, {"ours", "ours"}}};
 
+// The whole-portrait methods (portrait.png): scored as pictures, their style against the whole
+// artwork's and their landmarks against the translated ones.
+enum PortraitIndex { kPortraitFlat, kPortrait, kPortraitCount };
+constexpr std::array<Method, kPortraitCount> kPortraitMethods = {
+    {{"portrait_strotss_2d", "portrait 2D"}, {"portrait", "portrait"}}};
+// The bar for the shape reaching the picture.
+constexpr double kLandmarkNmeBar = 0.05;
+
 const char* const kEvaluationNote =
     "top-1: the own reference among it and the 4 references most similar to it; seconds: "
     "geometry only = the geometry stage, 2D STROTSS and ours = the geometry stage + their "
@@ -67,6 +76,9 @@ struct PairRun {
   cv::Mat strip;  // its picture, for eval.png
   std::array<scoring::RenderDescriptors, kMethodCount> methods;
   std::array<std::vector<float>, kMethodCount> checks;  // scoring::recognition_descriptor
+  bool with_portrait = false;
+  std::array<portrait::PortraitDescriptors, kPortraitCount> portraits;
+  std::array<std::vector<float>, kPortraitCount> portrait_checks;
 };
 
 ResultView named(ResultView view, const std::string& name) {
@@ -96,7 +108,9 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
               const texture::TextureStageOptions& tex_options,
               std::optional<std::vector<float>>& content_identity,
               std::optional<std::vector<float>>& content_check,
-              std::optional<std::vector<float>>& style_reference, bool with_2d,
+              std::optional<std::vector<float>>& style_reference,
+              std::optional<std::vector<float>>& whole_style, bool with_2d,
+              const std::optional<portrait::PortraitOptions>& portrait_options,
               ArtifactWriter& writer, const EvalLogFn& stage) {
   json seconds;
   stage("geometry");
@@ -124,8 +138,26 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
     seconds["texture_2d"] = seconds_since(start);
   }
 
+  // The whole portrait, and the plain whole-image STROTSS of the photo to compare it with.
+  std::array<portrait::PortraitResult, kPortraitCount> portraits;
+  if (portrait_options) {
+    stage("portrait (2D STROTSS)");
+    start = Clock::now();
+    portrait::PortraitOptions flat = *portrait_options;
+    flat.geometry = false;
+    portraits[kPortraitFlat] =
+        portrait::run_portrait(content, style, geo, ours.texture, flat, {}, nullptr);
+    seconds["portrait_2d"] = seconds_since(start);
+    stage("portrait");
+    start = Clock::now();
+    portraits[kPortrait] =
+        portrait::run_portrait(content, style, geo, ours.texture, *portrait_options, {}, nullptr);
+    seconds["portrait"] = seconds_since(start);
+  }
+
   stage("scoring");
   start = Clock::now();
+  if (!whole_style && portrait_options) whole_style = scoring::image_style(style);
   if (!content_identity) content_identity = scoring::content_identity(content, geo.content_mesh);
   if (!content_check) {
     content_check = scoring::recognition_descriptor(
@@ -143,6 +175,31 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
     const ResultView& frontal = views[m].at(0);
     run.methods[m] = scoring::describe_render(frontal.image, frontal.coverage);
     run.checks[m] = scoring::recognition_descriptor(frontal.image);
+  }
+  if (portrait_options) {
+    run.with_portrait = true;
+    for (int m = 0; m < kPortraitCount; ++m) {
+      const portrait::PortraitResult& p = portraits[m];
+      run.portraits[m] = portrait::describe_portrait(p.image, p.face_mesh, p.target_landmarks);
+      run.portrait_checks[m] = scoring::recognition_descriptor(
+          scoring::frontal_photo_face(p.image, p.face_mesh, scoring::kScoreSize));
+    }
+    std::vector<ResultView> sheet;
+    for (const auto& [image, label] :
+         {std::pair{portraits[kPortraitFlat].image, kPortraitMethods[kPortraitFlat].label},
+          std::pair{portraits[kPortrait].start, "warped, head drawn in"},
+          std::pair{portraits[kPortrait].image, kPortraitMethods[kPortrait].label}}) {
+      ResultView v;
+      v.name = label;
+      v.image = image;
+      sheet.push_back(v);
+    }
+    const std::string picture = "pairs/" + run.name + "_portrait.png";
+    writer.png(picture, pipeline::contact_sheet(content, style, sheet, 384));
+    run.record["portrait_picture"] = picture;
+    run.record["portrait"] = portrait::portrait_summary(portraits[kPortrait], *portrait_options);
+    run.record["photo_style_distance"] =
+        -scoring::style_similarity(scoring::image_style(content), *whole_style);
   }
   seconds["scoring"] = seconds_since(start);
 
@@ -260,6 +317,12 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   std::vector<std::optional<std::vector<float>>> identities(contents.size());
   std::vector<std::optional<std::vector<float>>> checks(contents.size());
   std::vector<std::optional<std::vector<float>>> style_descriptors(styles.size());
+  std::vector<std::optional<std::vector<float>>> whole_styles(styles.size());
+  std::optional<portrait::PortraitOptions> portrait_options;
+  if (options.with_portrait) {
+    portrait_options =
+        portrait::job_portrait_options(options.params, options.feature_net, options.precision);
+  }
   std::vector<PairRun> runs;
   for (size_t k = 0; k < pairs.size(); ++k) {
     PairRun run;
@@ -277,7 +340,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
     try {
       run_pair(run, contents[run.content], styles[run.style], geo_options, tex_options,
                identities[run.content], checks[run.content], style_descriptors[run.style],
-               options.with_2d, writer, say);
+               whole_styles[run.style], options.with_2d, portrait_options, writer, say);
       char took[32];
       std::snprintf(took, sizeof took, "%.1f s", seconds_since(pair_start));
       say(std::string("done in ") + took);
@@ -293,6 +356,13 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   const Pool content_pool = make_pool(identities, scoring::cosine_similarity);
   const Pool check_pool = make_pool(checks, scoring::cosine_similarity);
   const Pool style_pool = make_pool(style_descriptors, scoring::style_similarity);
+  const Pool whole_style_pool = make_pool(whole_styles, scoring::style_similarity);
+  struct PortraitTotals {
+    int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0, below_photo = 0, within_2d = 0,
+        nme_n = 0, nme_within = 0;
+    double identity_cos = 0, style_distance = 0, nme = 0, seconds = 0;
+  };
+  std::array<PortraitTotals, kPortraitCount> portrait_totals;
   struct Totals {
     int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0;
     double identity_cos = 0, check_cos = 0, style_distance = 0, seconds = 0;
@@ -330,6 +400,44 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
       }
       strips.push_back(run.strip);
     }
+    if (run.ok && run.with_portrait) {
+      const json& seconds = run.record["seconds"];
+      const double photo_style = run.record["photo_style_distance"];
+      std::array<double, kPortraitCount> style_distance{};
+      for (int m = 0; m < kPortraitCount; ++m) {
+        const portrait::PortraitDescriptors& d = run.portraits[m];
+        bool identity_hit = false, check_hit = false, style_hit = false;
+        const json identity = score(d.identity, run.content, identities, content_pool, contents,
+                                    scoring::cosine_similarity, identity_hit);
+        const json check = score(run.portrait_checks[m], run.content, checks, check_pool, contents,
+                                 scoring::cosine_similarity, check_hit);
+        const json style = score(d.style, run.style, whole_styles, whole_style_pool, styles,
+                                 scoring::style_similarity, style_hit);
+        style_distance[m] = -style["similarity"].get<double>();
+        json record = {{"identity", identity}, {"identity_check", check}, {"style", style}};
+        PortraitTotals& t = portrait_totals[m];
+        if (d.landmark_nme) {
+          record["landmark_nme"] = *d.landmark_nme;
+          ++t.nme_n;
+          t.nme += *d.landmark_nme;
+          t.nme_within += *d.landmark_nme <= kLandmarkNmeBar;
+        } else {
+          record["landmark_error"] = d.landmark_error;
+        }
+        ++t.n;
+        t.identity_cos += identity["similarity"].get<double>();
+        t.identity_hits += identity_hit;
+        t.check_hits += check_hit;
+        t.style_hits += style_hit;
+        t.style_distance += style_distance[m];
+        t.below_photo += style_distance[m] < photo_style;
+        t.seconds += seconds["geometry"].get<double>() + seconds["texture_ours"].get<double>() +
+                     seconds[m == kPortrait ? "portrait" : "portrait_2d"].get<double>();
+        run.record["methods"][kPortraitMethods[m].key] = record;
+      }
+      portrait_totals[kPortrait].within_2d +=
+          style_distance[kPortrait] <= style_distance[kPortraitFlat];
+    }
     pair_records.push_back(run.record);
   }
 
@@ -348,6 +456,28 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
                                 {"style_distance_mean", t.style_distance / n},
                                 {"seconds", t.seconds}};
   }
+  json portrait_summary = json::object();
+  if (options.with_portrait) {
+    for (int m = 0; m < kPortraitCount; ++m) {
+      const PortraitTotals& t = portrait_totals[m];
+      const double n = std::max(1, t.n);
+      portrait_summary[kPortraitMethods[m].key] = {
+          {"label", kPortraitMethods[m].label},
+          {"pairs", t.n},
+          {"identity_cos_mean", t.identity_cos / n},
+          {"identity_top1", t.identity_hits / n},
+          {"identity_check_top1", t.check_hits / n},
+          {"style_top1", t.style_hits / n},
+          {"style_distance_mean", t.style_distance / n},
+          {"style_below_photo", t.below_photo},
+          {"landmark_nme_mean", t.nme / std::max(1, t.nme_n)},
+          {"landmark_nme_found", t.nme_n},
+          {"landmark_nme_within_bar", t.nme_within},
+          {"seconds", t.seconds}};
+    }
+    portrait_summary[kPortraitMethods[kPortrait].key]["style_within_2d"] =
+        portrait_totals[kPortrait].within_2d;
+  }
   if (!strips.empty()) writer.png("eval.png", stack(strips));
   const int failed = static_cast<int>(
       std::count_if(runs.begin(), runs.end(), [](const PairRun& r) { return !r.ok; }));
@@ -359,7 +489,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
         {"params", job_params_to_json(options.params)},
         {"texture", texture::texture_options_json(tex_options)},
         {"score_size", scoring::kScoreSize},
-        {"choices", kChoices}}},
+        {"choices", kChoices},
+        {"landmark_nme_bar", kLandmarkNmeBar}}},
       {"seed", options.params.seed},
       {"feature_net", texture::resolve_feature_net(options.feature_net)},
       {"descriptors", std::string(scoring::kDescriptorNote) + "; " + kEvaluationNote},
@@ -369,6 +500,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
       {"pairs", pair_records},
       {"failed_pairs", failed},
       {"summary", summary},
+      {"portrait_summary", portrait_summary},
       {"total_seconds", seconds_since(start)},
   };
   writer.json_file("eval.json", report);
@@ -390,6 +522,31 @@ std::string summary_table(const json& report) {
                   s.at("identity_top1").get<double>(), s.at("identity_check_top1").get<double>(),
                   s.at("style_top1").get<double>(), s.at("style_distance_mean").get<double>(),
                   s.at("seconds").get<double>());
+    table += line;
+  }
+  if (!report.value("portrait_summary", json::object()).empty()) {
+    std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %12s %15s %12s %10s\n",
+                  "whole picture", "pairs", "identity cos", "identity top-1", "check top-1",
+                  "style top-1", "style distance", "NME (<=5%)", "seconds");
+    table += line;
+    for (const Method& m : kPortraitMethods) {
+      const json& s = report.at("portrait_summary").at(m.key);
+      char nme[32];
+      std::snprintf(nme, sizeof nme, "%.3f (%d/%d)", s.at("landmark_nme_mean").get<double>(),
+                    s.at("landmark_nme_within_bar").get<int>(), s.at("pairs").get<int>());
+      std::snprintf(line, sizeof line, "%-14s %6d %13.3f %15.3f %12.3f %12.3f %15.3f %12s %10.1f\n",
+                    m.label, s.at("pairs").get<int>(), s.at("identity_cos_mean").get<double>(),
+                    s.at("identity_top1").get<double>(), s.at("identity_check_top1").get<double>(),
+                    s.at("style_top1").get<double>(), s.at("style_distance_mean").get<double>(),
+                    nme, s.at("seconds").get<double>());
+      table += line;
+    }
+    const json& ours = report.at("portrait_summary").at(kPortraitMethods[kPortrait].key);
+    std::snprintf(line, sizeof line,
+                  "portrait: style below the photo's on %d of %d pairs, no worse than portrait 2D "
+                  "on %d\n",
+                  ours.at("style_below_photo").get<int>(), ours.at("pairs").get<int>(),
+                  ours.at("style_within_2d").get<int>());
     table += line;
   }
   std::snprintf(line, sizeof line,

@@ -6,7 +6,11 @@
 //   strotss_2d     2D STROTSS on the flattened texture map (TextureStageOptions::flat),
 // and the frontal render of each is scored (descriptors.h): identity cosine to the content
 // photo, identity top-1 among the 5 contents most alike, style top-1 among the 5 artworks most
-// alike (retrieval.h). Torch-free interface.
+// alike (retrieval.h). The whole picture (portrait/portrait_stage.h) is scored beside them:
+//   portrait             portrait.png, the job's whole-portrait output,
+//   portrait_strotss_2d  whole-image STROTSS of the photo (no warp, no head, no guide),
+// by the identity of their face, the style of the whole picture against the whole artwork's and
+// the NME of the 68 landmarks found on them against the translated ones. Torch-free interface.
 
 #include <filesystem>
 #include <functional>
@@ -34,6 +38,8 @@ struct EvalOptions {
   double identity_weight = 1.0;  // TextureStageOptions::identity_weight, for ours
   // The 2D STROTSS baseline costs as much as ours; comparing texture networks needs it once.
   bool with_2d = true;
+  // The whole-portrait methods (portrait.png and the plain whole-image STROTSS of the photo).
+  bool with_portrait = true;
 };
 
 // Every content x style pair once, ordered so that any first max(contents, styles) of them

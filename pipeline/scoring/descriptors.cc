@@ -1,5 +1,6 @@
 #include "pipeline/scoring/descriptors.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -181,6 +182,17 @@ std::vector<float> artwork_style(const cv::Mat& style, const Landmarks68& style_
   const texture::StyleRegion region =
       texture::style_face_region(style, style_landmarks, kScoreSize);
   return style_descriptor(region.image, region.mask);
+}
+
+std::vector<float> image_style(const cv::Mat& bgr) {
+  require(!bgr.empty() && bgr.type() == CV_8UC3, "expected an 8-bit BGR image");
+  const double s = static_cast<double>(kScoreSize) / std::max(bgr.cols, bgr.rows);
+  cv::Mat small;
+  cv::resize(bgr, small,
+             cv::Size(std::max(1, static_cast<int>(std::lround(bgr.cols * s))),
+                      std::max(1, static_cast<int>(std::lround(bgr.rows * s)))),
+             0, 0, s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  return style_descriptor(small, cv::Mat(small.size(), CV_8U, cv::Scalar(1)));
 }
 
 RenderDescriptors describe_render(const cv::Mat& image, const cv::Mat& coverage) {

@@ -52,6 +52,9 @@ cv::Mat frontal_photo_face(const cv::Mat& photo, const render::Mesh& mesh, int s
 // region (inside its landmarks' hull).
 std::vector<float> content_identity(const cv::Mat& content, const render::Mesh& content_mesh);
 std::vector<float> artwork_style(const cv::Mat& style, const Landmarks68& style_landmarks);
+// The style of a whole picture (the whole-portrait output, its photo, its artwork): every
+// pixel, the picture scaled to kScoreSize on its long side.
+std::vector<float> image_style(const cv::Mat& bgr);
 
 // A frontal render's descriptors: `image` 8-bit BGR on white, `coverage` CV_32F in [0, 1] (the
 // render's face region is where it is at least 1/2).

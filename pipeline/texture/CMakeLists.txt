@@ -7,6 +7,7 @@ add_library(p3d_texture
   strotss.cc
   texture_optimizer.cc
   texture_stage.cc
+  image_stylizer.cc
   texture_lookup.cc
 )
 target_link_libraries(p3d_texture PUBLIC p3d_core p3d_tfjs p3d_render torch ${OpenCV_LIBS} PRIVATE spdlog::spdlog)

@@ -2,6 +2,8 @@
 
 #include <array>
 #include <map>
+#include <memory>
+#include <mutex>
 
 #include <opencv2/imgproc.hpp>
 
@@ -75,6 +77,46 @@ torch::Tensor bgr_to_tensor(const cv::Mat& bgr) {
   return torch::from_blob(rgb.data, {1, rgb.rows, rgb.cols, 3}, torch::kFloat32)
       .permute({0, 3, 1, 2})
       .clone();
+}
+
+cv::Mat rgb_tensor_to_bgr(const torch::Tensor& image) {
+  const torch::Tensor hwc =
+      (image[0].permute({1, 2, 0}).clamp(0.0, 1.0) * 255.0).round().to(torch::kUInt8).contiguous();
+  cv::Mat rgb(static_cast<int>(hwc.size(0)), static_cast<int>(hwc.size(1)), CV_8UC3,
+              hwc.data_ptr());
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  return bgr;
+}
+
+std::shared_ptr<const FeatureNet> shared_feature_net(const std::string& resolved) {
+  static std::mutex mutex;
+  static std::map<std::string, std::shared_ptr<const FeatureNet>> cache;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (const auto it = cache.find(resolved); it != cache.end()) return it->second;
+  std::string base = resolved;
+  const std::string suffix = "+softmax";
+  const bool softmax = base.size() > suffix.size() &&
+                       base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0;
+  if (softmax) base.resize(base.size() - suffix.size());
+  if (base == "faceres") {
+    throw Error(ErrorCode::kInvalidArgument,
+                "feature network 'faceres' is the identity network, not a style network");
+  }
+  std::unique_ptr<FeatureNet> net;
+  if (base.rfind("vgg16:", 0) == 0) {
+    net = load_vgg16(base.substr(6));
+  } else if (base == "vgg16-random") {
+    net = random_vgg16(0);
+  } else if (is_keras_feature_net(base)) {
+    net = load_keras_features(base);
+  } else {
+    net = load_graph_features(base);
+  }
+  if (softmax) net = with_softmax(std::move(net));
+  std::shared_ptr<const FeatureNet> shared = std::move(net);
+  cache[resolved] = shared;
+  return shared;
 }
 
 std::unique_ptr<FeatureNet> load_vgg16(const std::filesystem::path& file) {

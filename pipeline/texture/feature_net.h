@@ -26,6 +26,14 @@ class FeatureNet {
 
 // An 8-bit BGR image as the networks take it: [1, 3, H, W] RGB in [0, 1] (a copy).
 torch::Tensor bgr_to_tensor(const cv::Mat& bgr);
+// And back: [1, 3, H, W] RGB (clamped to [0, 1]) as an 8-bit BGR image.
+cv::Mat rgb_tensor_to_bgr(const torch::Tensor& image);
+
+// The network a resolved name (texture_stage.h's resolve_feature_net) gives, loaded once per
+// process and shared by jobs (features() is const and thread-safe). "+softmax" adds
+// with_softmax. Throws p3d::Error as the loaders do; kInvalidArgument for "faceres", the
+// identity network.
+std::shared_ptr<const FeatureNet> shared_feature_net(const std::string& resolved);
 
 // torchvision's VGG16 ("features.N.weight/bias" of a state_dict, ImageNet input normalisation);
 // returns relu1_1, relu1_2, relu2_1, relu2_2, relu3_1, relu3_2, relu3_3, relu4_3, relu5_3 as

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 #include "proto/error.h"
 
@@ -52,6 +53,12 @@ Precision parse_precision(const std::string& name) {
   }
   throw Error(ErrorCode::kInvalidArgument,
               "precision: '" + name + "' is not one of auto, float32, bfloat16");
+}
+
+Precision resolve_precision(const std::string& name) {
+  if (!name.empty()) return parse_precision(name);
+  const char* env = std::getenv("PORTRAIT3D_TEXTURE_PRECISION");
+  return parse_precision(env && *env ? env : "auto");
 }
 
 const char* precision_name(Precision precision) {

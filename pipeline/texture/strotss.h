@@ -25,6 +25,8 @@ enum class Precision { kFloat32, kBFloat16 };
 // p3d::Error(kInvalidArgument) for another name.
 Precision parse_precision(const std::string& name);
 const char* precision_name(Precision precision);
+// A job's choice: `name` when set, else $PORTRAIT3D_TEXTURE_PRECISION when set, else "auto".
+Precision resolve_precision(const std::string& name);
 
 // Pixel locations to sample: a strided grid with a random offset over the pixels where `mask`
 // ([H, W] bool) is set, shuffled, the first `count` kept (fewer when the mask is small). The

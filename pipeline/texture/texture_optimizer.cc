@@ -76,6 +76,11 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
   for (const size_t v : s.identity.views) {
     if (v >= views.size()) throw Error(ErrorCode::kInvalidArgument, "texture: bad identity view");
   }
+  const GuideTerm& guide = s.guide;
+  if (guide.active() && (guide.targets.size() != views.size() ||
+                         guide.masks.size() != views.size() || guide.weight < 0)) {
+    throw Error(ErrorCode::kInvalidArgument, "texture: a guide target and mask for every view");
+  }
   std::mt19937_64 rng(s.seed);
   const torch::Tensor background = torch::full({3}, 0.5f);
 
@@ -155,6 +160,15 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
     }
   }
 
+  // The guide's hypercolumn maps per view, made once (its targets never change either).
+  std::vector<std::vector<torch::Tensor>> guide_maps(views.size());
+  if (guide.active()) {
+    torch::NoGradGuard no_grad;
+    for (size_t v = 0; v < views.size(); ++v) {
+      if (guide.targets[v].defined()) guide_maps[v] = hypercolumn_maps(net, guide.targets[v]);
+    }
+  }
+
   std::uniform_int_distribution<size_t> pick(0, views.size() - 1);
   std::uniform_int_distribution<size_t> pick_identity(
       0, identity.views.empty() ? 0 : identity.views.size() - 1);
@@ -197,6 +211,20 @@ torch::Tensor optimize_texture(const torch::Tensor& content_texture,
     const Clock::time_point t3 = Clock::now();
     if (with_identity && identity_targets[v].defined()) {
       total = total + identity.weight * identity_loss(*identity.net, stylized, identity_targets[v]);
+    }
+    if (!guide_maps[v].empty()) {
+      torch::Tensor guide_columns, weights;
+      {
+        torch::NoGradGuard no_grad;
+        guide_columns = sample_hypercolumns(guide_maps[v], where, h, w);
+        const torch::Tensor pixel = where.round().to(torch::kLong);
+        weights = guide.masks[v].index({pixel.select(1, 1), pixel.select(1, 0)});
+      }
+      const torch::Tensor denominator = weights.sum() * output_columns.size(1);
+      if (denominator.item<double>() > 0) {
+        const torch::Tensor squared = (output_columns - guide_columns).pow(2).sum(1);
+        total = total + guide.weight * (weights * squared).sum() / denominator;
+      }
     }
     const Clock::time_point t3b = Clock::now();
     total.backward();

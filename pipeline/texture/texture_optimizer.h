@@ -30,6 +30,25 @@ struct IdentityGuide {
   bool active() const { return net && !views.empty() && weight > 0; }
 };
 
+// A perceptual guide (paper section 6.4, geometry-aware image style transfer): in a view that
+// has a target, the stylized view's hypercolumns at the sampled locations are pulled towards
+// the target's, weighted by the mask there: weight * sum m_i |o_i - g_i|^2 / (C sum m_i).
+struct GuideTerm {
+  std::vector<torch::Tensor> targets;  // per view: [1, 3, H, W] RGB in [0, 1], or undefined
+  std::vector<torch::Tensor> masks;    // per view: [H, W] float in [0, 1]
+  double weight = 0;
+  bool active() const { return weight > 0 && !targets.empty(); }
+};
+
+// What the user's weights 1.0 mean to the loss. STROTSS scales its content weight by 16 at its
+// first scale and halves it per scale, 4 at its third (256 px, our views' size); at 4 and style
+// 1 the three dev pairs of `portrait3d bench` kept the photo's look (style distance 0.32-0.47
+// at the default preset, centernet). Content 2 and style 2 took it to 0.20-0.33 with identity
+// 0.64-0.84 (was 0.65-0.85); content 1 and style 4 gained no style and lost identity (0.51 on
+// Obama x Picasso).
+constexpr double kContentScale = 2.0;
+constexpr double kStyleScale = 2.0;
+
 struct OptimizerSettings {
   int iterations = 200;
   // Adam, on texture values in [0, 1]. Not the paper's RMSprop: its square average starts at
@@ -49,6 +68,7 @@ struct OptimizerSettings {
   double style_weight = 1.0;
   Precision precision = Precision::kFloat32;  // the loss's matrix products (strotss.h)
   IdentityGuide identity;
+  GuideTerm guide;
   uint64_t seed = 0;
 };
 

@@ -4,9 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
-#include <map>
 #include <memory>
-#include <mutex>
 #include <random>
 
 #include <spdlog/spdlog.h>
@@ -26,14 +24,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using core::seconds_since;
 
-// What the user's weights 1.0 mean to the loss. STROTSS scales its content weight by 16 at its
-// first scale and halves it per scale, 4 at its third (256 px, our views' size); at 4 and style
-// 1 the three dev pairs of `portrait3d bench` kept the photo's look (style distance 0.32-0.47
-// at the default preset, centernet). Content 2 and style 2 took it to 0.20-0.33 with identity
-// 0.64-0.84 (was 0.65-0.85); content 1 and style 4 gained no style and lost identity (0.51 on
-// Obama x Picasso).
-constexpr double kContentScale = 2.0;
-constexpr double kStyleScale = 2.0;
 // The identity term: its loss weight at content 1, its views (near-frontal, where faceres
 // reads faces best) and how often it runs (its forward and backward through faceres cost about
 // an iteration's worth).
@@ -44,48 +34,6 @@ constexpr int kIdentityEvery = 2;
 
 void require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, message);
-}
-
-// Networks are loaded once per process and shared by jobs (features() is const and
-// thread-safe).
-std::shared_ptr<const FeatureNet> feature_net_for(const std::string& resolved) {
-  static std::mutex mutex;
-  static std::map<std::string, std::shared_ptr<const FeatureNet>> cache;
-  std::lock_guard<std::mutex> lock(mutex);
-  if (const auto it = cache.find(resolved); it != cache.end()) return it->second;
-  std::string base = resolved;
-  const std::string suffix = "+softmax";
-  const bool softmax = base.size() > suffix.size() &&
-                       base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0;
-  if (softmax) base.resize(base.size() - suffix.size());
-  if (base == "faceres") {
-    throw Error(ErrorCode::kInvalidArgument,
-                "feature network 'faceres' is the identity network, not a style network");
-  }
-  std::unique_ptr<FeatureNet> net;
-  if (base.rfind("vgg16:", 0) == 0) {
-    net = load_vgg16(base.substr(6));
-  } else if (base == "vgg16-random") {
-    net = random_vgg16(0);
-  } else if (is_keras_feature_net(base)) {
-    net = load_keras_features(base);
-  } else {
-    net = load_graph_features(base);
-  }
-  if (softmax) net = with_softmax(std::move(net));
-  std::shared_ptr<const FeatureNet> shared = std::move(net);
-  cache[resolved] = shared;
-  return shared;
-}
-
-cv::Mat tensor_to_bgr(const torch::Tensor& image) {
-  const torch::Tensor hwc =
-      (image[0].permute({1, 2, 0}).clamp(0.0, 1.0) * 255.0).round().to(torch::kUInt8).contiguous();
-  cv::Mat rgb(static_cast<int>(hwc.size(0)), static_cast<int>(hwc.size(1)), CV_8UC3,
-              hwc.data_ptr());
-  cv::Mat bgr;
-  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
-  return bgr;
 }
 
 }  // namespace
@@ -238,16 +186,6 @@ std::string resolve_feature_net(const std::string& feature_net) {
   return "centernet";
 }
 
-namespace {
-
-Precision resolve_precision(const std::string& precision) {
-  if (!precision.empty()) return parse_precision(precision);
-  const char* env = std::getenv("PORTRAIT3D_TEXTURE_PRECISION");
-  return parse_precision(env && *env ? env : "auto");
-}
-
-}  // namespace
-
 TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& content_texture,
                                      const cv::Mat& style_image, const Landmarks68& style_landmarks,
                                      const TextureStageOptions& options,
@@ -262,7 +200,7 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
           "style image: expected an 8-bit BGR image");
   TextureStageResult result;
   result.feature_net = resolve_feature_net(options.feature_net);
-  const std::shared_ptr<const FeatureNet> net = feature_net_for(result.feature_net);
+  const std::shared_ptr<const FeatureNet> net = shared_feature_net(result.feature_net);
   const int t = options.texture_size;
 
   Clock::time_point start = Clock::now();
@@ -330,7 +268,7 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   SnapshotFn on_snapshot;
   if (snapshot) {
     on_snapshot = [&](int iteration, const torch::Tensor& texture) {
-      snapshot(iteration, tensor_to_bgr(texture));
+      snapshot(iteration, rgb_tensor_to_bgr(texture));
     };
   }
   start = Clock::now();
@@ -338,7 +276,7 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
       optimize_texture(bgr_to_tensor(content), views, style, *net, s, progress, cancel,
                        &result.optimize_parts, on_snapshot);
   result.optimize_seconds = seconds_since(start);
-  result.texture = tensor_to_bgr(stylized);
+  result.texture = rgb_tensor_to_bgr(stylized);
   spdlog::debug("texture: {} iterations with {} in {:.1f} s", options.iterations,
                 result.feature_net, result.optimize_seconds);
   return result;

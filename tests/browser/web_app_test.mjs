@@ -202,12 +202,16 @@ async function cases(page, server, consoleErrors, foreign) {
     assert.match(await statusText(page), /State: succeeded/);
     await page.waitForSelector('#views img[src^="blob:"]');
     assert.match(await page.locator('#scores').textContent(), /Likeness to the person in the photo: [0-9.]+/);
+    // The whole picture (on by default) beside the face model, with its style score.
+    assert.ok(await page.isChecked('#portrait'), 'the whole picture is asked for by default');
+    await page.waitForSelector('#portrait-image[src^="blob:"]');
+    assert.match(await page.locator('#portrait-caption').textContent(), /style distance [0-9.]+, the photo's [0-9.]+/);
     await page.locator('#viewer').scrollIntoViewIfNeeded();
     await page.waitForTimeout(500);  // the viewer's first frames
     await shot(page, 'result');
     await page.click('#reset-view');
     const hrefs = await page.locator('#downloads a').evaluateAll((links) => links.map((a) => a.href));
-    for (const name of ['model.glb', 'result.json', 'views.png', 'preview.png', 'landmarks_content.png']) {
+    for (const name of ['model.glb', 'result.json', 'views.png', 'portrait.png', 'preview.png', 'landmarks_content.png']) {
       assert.ok(hrefs.some((h) => h.endsWith(`/artifacts/${name}`)), `a download of ${name}`);
     }
     for (const href of hrefs) {

@@ -8,6 +8,7 @@
 #include <signal.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <fstream>
 
 #include "tests/server/server_support.h"
@@ -181,11 +182,22 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
       "node " + std::string(P3D_SOURCE_DIR) + "/tests/node/gltf_validate.mjs " + model.string());
   EXPECT_EQ(validated.status, 0) << validated.output;
   for (const std::string name :
-       {"texture.png", "texture_content.png", "views.png", "result.json", "landmarks.json",
-        "preview.png", "landmarks_content.png", "landmarks_style.png"}) {
+       {"texture.png", "texture_content.png", "views.png", "portrait.png", "result.json",
+        "landmarks.json", "preview.png", "landmarks_content.png", "landmarks_style.png"}) {
     auto a = again.Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str());
     EXPECT_EQ(a->status, 200) << name;
   }
+  // The whole portrait is on by default: the fast preset's long side, shortened with the job.
+  const auto result = nlohmann::json::parse(
+      again.Get(("/v1/jobs/" + id + "/artifacts/result.json").c_str())->body, nullptr, false);
+  EXPECT_EQ(result["portrait"]["file"], "portrait.png") << result["portrait"].dump();
+  EXPECT_EQ(
+      std::max(result["portrait"]["width"].get<int>(), result["portrait"]["height"].get<int>()),
+      512);
+  EXPECT_EQ(result["portrait"]["optimize"]["iterations"], 4);
+  EXPECT_TRUE(result["portrait"]["scores"].contains("identity_cosine"))
+      << result["portrait"].dump();
+  EXPECT_TRUE(result["stage_seconds"].contains("portrait"));
   // Every log line is a JSON object (libpng's own warnings about astronaut.png's ICC profile
   // too); the job's lines carry its id.
   int with_id = 0;

@@ -2,6 +2,7 @@ p3d_add_test(texture_loss_test SOURCES strotss_test.cc texture_lookup_test.cc LI
 p3d_add_test(texture_net_test SOURCES feature_net_test.cc keras_features_test.cc LIBS p3d_texture)
 p3d_add_test(texture_optimizer_test SOURCES texture_optimizer_test.cc LIBS p3d_texture)
 p3d_add_test(texture_identity_test SOURCES identity_term_test.cc LIBS p3d_texture p3d_face p3d_core)
+p3d_add_test(image_stylizer_test SOURCES image_stylizer_test.cc LIBS p3d_texture)
 add_executable(texture_bench texture_bench.cc)
 target_link_libraries(texture_bench PRIVATE p3d_texture)
 add_executable(texture_demo texture_demo.cc)

@@ -207,6 +207,33 @@ TEST(Optimizer, RejectsUnusableInput) {
   EXPECT_THROW(run(p), Error);
 }
 
+TEST(Optimizer, GuideTermPullsItsRegionTowardsItsTarget) {
+  // A green target over the left half of each view: with the guide the left half ends greener
+  // than without it, and greener against the right half, which the mask leaves out (the
+  // coarse levels span both halves, so the right one moves a little too).
+  Problem p = tiny_problem();
+  const torch::Tensor plain = run(p);
+  p.settings.guide.weight = 20;
+  for (const ViewSampler& v : p.views) {
+    p.settings.guide.targets.push_back(
+        torch::tensor({0.1f, 0.9f, 0.2f}).view({1, 3, 1, 1}).expand({1, 3, v.height(), v.width()}));
+    torch::Tensor mask = torch::zeros({v.height(), v.width()});
+    mask.slice(1, 0, v.width() / 2).fill_(1.0);
+    p.settings.guide.masks.push_back(mask);
+  }
+  const torch::Tensor guided = run(p);
+  const auto green = [](const torch::Tensor& t, int64_t x0, int64_t x1) {
+    return t.slice(2, 12, 52).slice(3, x0, x1).mean({0, 2, 3})[1].item<double>();
+  };
+  EXPECT_GT(green(guided, 8, 28) - green(plain, 8, 28), 0.1);
+  EXPECT_GT(
+      (green(guided, 8, 28) - green(guided, 40, 56)) - (green(plain, 8, 28) - green(plain, 40, 56)),
+      0.1);
+  // A target for one view only is refused.
+  p.settings.guide.targets.pop_back();
+  EXPECT_THROW(run(p), Error);
+}
+
 TEST(Optimizer, IdentityGuideKeepsTheContentViewsFaceDescriptor) {
   std::shared_ptr<const FeatureNet> faceres;
   try {

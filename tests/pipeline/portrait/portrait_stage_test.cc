@@ -1,0 +1,156 @@
+// The whole portrait on real photos at tiny sizes: the picture keeps the photo's framing, the
+// stylized head is drawn in where the deformed face is, the shape reaches the picture, and the
+// plain baseline has none of it.
+
+#include "pipeline/portrait/portrait_stage.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+
+#include "pipeline/core/image_io.h"
+#include "pipeline/face/face_detector.h"
+#include "pipeline/texture/texture_stage.h"
+#include "proto/error.h"
+
+namespace p3d::portrait {
+namespace {
+
+namespace fs = std::filesystem;
+
+const bool kEnvironment = [] {
+  setenv("PORTRAIT3D_ASSETS_DIR", P3D_SOURCE_DIR "/assets", 0);
+  setenv("PORTRAIT3D_MODELS_DIR", P3D_SOURCE_DIR "/models", 0);
+  return true;
+}();
+
+const fs::path kPhotos = P3D_SOURCE_DIR "/.deps/test-photos";
+
+PortraitOptions tiny_options() {
+  PortraitOptions o;
+  o.max_side = 256;
+  o.style.iterations = 6;
+  o.style.view_size = 96;
+  o.style.samples = 128;
+  o.style.style_samples = 128;
+  return o;
+}
+
+struct Inputs {
+  cv::Mat photo, style;
+  geometry::GeometryResult geo;
+};
+
+// Grace Hopper after Messi with the shape change doubled, so that it shows at 256 px.
+const Inputs& inputs() {
+  static const Inputs in = [] {
+    Inputs i;
+    i.photo = core::read_image_file(kPhotos / "grace_hopper.jpg", "content image");
+    i.style = core::read_image_file(kPhotos / "messi5.jpg", "style image");
+    geometry::GeometryOptions options;
+    options.texture_size = 256;
+    options.scale = 2.0;
+    i.geo = geometry::run_geometry(i.photo, i.style, options);
+    return i;
+  }();
+  return in;
+}
+
+#define SKIP_WITHOUT_PHOTOS()                                                           \
+  if (!fs::exists(kPhotos / "grace_hopper.jpg") || !fs::exists(kPhotos / "messi5.jpg")) \
+  GTEST_SKIP() << "test photos not installed (deploy/install_test_data.sh)"
+
+TEST(PortraitStage, KeepsThePhotosFramingAndDrawsTheHeadWhereTheFaceIs) {
+  SKIP_WITHOUT_PHOTOS();
+  const Inputs& in = inputs();
+  int calls = 0;
+  const PortraitResult r = run_portrait(
+      in.photo, in.style, in.geo, in.geo.texture, tiny_options(),
+      [&](int, int total) {
+        ++calls;
+        EXPECT_EQ(total, 6);
+      },
+      nullptr);
+  EXPECT_EQ(calls, 6);
+  EXPECT_EQ(std::max(r.image.cols, r.image.rows), 256);
+  EXPECT_NEAR(static_cast<double>(r.image.cols) / r.image.rows,
+              static_cast<double>(in.photo.cols) / in.photo.rows, 0.01);
+  EXPECT_EQ(r.start.size(), r.image.size());
+  EXPECT_GE(r.warp.control_points, 3);
+  EXPECT_GT(r.warp.strength, 0.0);
+  EXPECT_GE(r.warp.min_jacobian, 0.25);
+  EXPECT_GT(r.warp.max_shift_px, 1.0);
+  // The guide covers the face (the landmarks' centre) and no corner.
+  double cx = 0, cy = 0;
+  for (const auto& p : r.target_landmarks) cx += p[0] / 68, cy += p[1] / 68;
+  EXPECT_GT(r.face_mask.at<float>(cvRound(cy), cvRound(cx)), 0.9f);
+  EXPECT_EQ(r.face_mask.at<float>(0, 0), 0.0f);
+  EXPECT_EQ(r.face_mask.at<float>(r.image.rows - 1, r.image.cols - 1), 0.0f);
+  const nlohmann::json summary = portrait_summary(r, tiny_options());
+  EXPECT_EQ(summary["width"], r.image.cols);
+  EXPECT_EQ(summary["optimize"]["iterations"], 6);
+  EXPECT_TRUE(summary.contains("warp"));
+}
+
+TEST(PortraitStage, TheShapeReachesThePictureAndNotTheBaseline) {
+  SKIP_WITHOUT_PHOTOS();
+  const Inputs& in = inputs();
+  PortraitOptions flat = tiny_options();
+  flat.geometry = false;
+  const PortraitResult ours =
+      run_portrait(in.photo, in.style, in.geo, in.geo.texture, tiny_options(), {}, nullptr);
+  const PortraitResult plain =
+      run_portrait(in.photo, in.style, in.geo, in.geo.texture, flat, {}, nullptr);
+  EXPECT_EQ(plain.warp.control_points, 0);
+  EXPECT_EQ(cv::countNonZero(plain.face_mask), 0);
+  // Landmarks found on each start picture against the translated ones: the warped photo with
+  // the deformed head has moved towards them, the photo has not.
+  const PortraitDescriptors warped =
+      describe_portrait(ours.start, ours.face_mesh, ours.target_landmarks);
+  const PortraitDescriptors photo =
+      describe_portrait(plain.start, plain.face_mesh, plain.target_landmarks);
+  ASSERT_TRUE(warped.landmark_nme && photo.landmark_nme)
+      << warped.landmark_error << photo.landmark_error;
+  EXPECT_LT(*warped.landmark_nme, 0.8 * *photo.landmark_nme)
+      << *warped.landmark_nme << " vs " << *photo.landmark_nme;
+  EXPECT_EQ(warped.identity.size(), 1024u);
+  EXPECT_FALSE(warped.style.empty());
+}
+
+TEST(PortraitStage, AFixedSeedGivesTheSamePicture) {
+  SKIP_WITHOUT_PHOTOS();
+  const Inputs& in = inputs();
+  const PortraitResult a =
+      run_portrait(in.photo, in.style, in.geo, in.geo.texture, tiny_options(), {}, nullptr);
+  const PortraitResult b =
+      run_portrait(in.photo, in.style, in.geo, in.geo.texture, tiny_options(), {}, nullptr);
+  EXPECT_EQ(cv::norm(a.image, b.image, cv::NORM_INF), 0.0);
+}
+
+TEST(PortraitStage, JobOptionsFollowThePresetAndTheJobsCounts) {
+  JobParams params;
+  params.preset = "fast";
+  const PortraitOptions fast = job_portrait_options(params, "", "");
+  EXPECT_EQ(fast.max_side, 512);
+  params.iterations = texture::texture_preset("fast").iterations / 2;
+  params.view_size = 96;
+  params.portrait_guide_weight = 3;
+  const PortraitOptions halved = job_portrait_options(params, "", "");
+  EXPECT_EQ(halved.style.iterations, (fast.style.iterations + 1) / 2);
+  EXPECT_EQ(halved.style.view_size, 96);
+  EXPECT_EQ(halved.style.guide_weight, 3);
+  PortraitOptions bad = tiny_options();
+  bad.style.guide_weight = -1;
+  try {
+    bad.Check();
+    ADD_FAILURE() << "a negative guide weight passed";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("portrait_guide_weight"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace p3d::portrait
