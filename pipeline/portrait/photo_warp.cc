@@ -23,8 +23,11 @@ constexpr int kGridStep = 4;
 // shrunk below a quarter of its area reads as a smear.
 constexpr double kStrengths[] = {1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1, 0.0};
 constexpr double kMinJacobian = 0.25;
-// Ridge on the spline's kernel, for coincident control points (normalised coordinates).
-constexpr double kRidge = 1e-8;
+// Ridges on the spline's kernel (coordinates in units of the long side), tried smallest first:
+// the deformed mesh's rim can cross itself where the jaw is pulled onto the silhouette, and an
+// interpolating spline then folds beside it (3dps_00059 x Vermeer: Jacobian -8.8 at 1e-8,
+// +0.63 at 1e-4, the rim's points then within a few pixels of their targets).
+constexpr double kRidges[] = {1e-8, 1e-6, 1e-5, 1e-4, 1e-3};
 
 double kernel(double dx, double dy) {
   const double r2 = dx * dx + dy * dy;
@@ -35,7 +38,7 @@ double kernel(double dx, double dy) {
 class ThinPlateSpline {
  public:
   ThinPlateSpline(const std::vector<cv::Point2d>& centres, const std::vector<cv::Point2d>& values,
-                  double unit)
+                  double unit, double ridge)
       : unit_(unit) {
     const int n = static_cast<int>(centres.size());
     centres_.resize(n, 2);
@@ -46,7 +49,7 @@ class ThinPlateSpline {
       for (int j = 0; j < n; ++j) {
         system(i, j) = kernel(centres_(i, 0) - centres_(j, 0), centres_(i, 1) - centres_(j, 1));
       }
-      system(i, i) += kRidge;
+      system(i, i) += ridge;
       system(i, n) = system(n, i) = 1;
       system(i, n + 1) = system(n + 1, i) = centres_(i, 0);
       system(i, n + 2) = system(n + 2, i) = centres_(i, 1);
@@ -78,7 +81,7 @@ class ThinPlateSpline {
 }  // namespace
 
 PhotoWarp warp_photo(const cv::Mat& photo, const std::vector<cv::Point2d>& from,
-                     const std::vector<cv::Point2d>& to) {
+                     const std::vector<cv::Point2d>& to, const cv::Mat& hidden) {
   if (photo.empty() || photo.depth() != CV_8U) {
     throw Error(ErrorCode::kInvalidArgument, "photo warp: expected an 8-bit image");
   }
@@ -86,6 +89,9 @@ PhotoWarp warp_photo(const cv::Mat& photo, const std::vector<cv::Point2d>& from,
     throw Error(ErrorCode::kInvalidArgument, "photo warp: point lists differ in length");
   }
   const int width = photo.cols, height = photo.rows;
+  if (!hidden.empty() && (hidden.type() != CV_8U || hidden.size() != photo.size())) {
+    throw Error(ErrorCode::kInvalidArgument, "photo warp: the hidden mask must be CV_8U, as big");
+  }
   const double unit = std::max(width, height);
   const double margin = kMarginFraction * unit;
   const auto inside = [&](const cv::Point2d& p) {
@@ -111,23 +117,27 @@ PhotoWarp warp_photo(const cv::Mat& photo, const std::vector<cv::Point2d>& from,
       values.push_back(p);
     }
   }
-  const ThinPlateSpline spline(centres, values, unit);
 
   // The displacement on the grid (points at multiples of the step, the last row and column
-  // past the image), then the determinant of the map's Jacobian per cell at each strength.
+  // past the image), and the determinant of the map's Jacobian per cell at a strength.
   const int gw = (width - 1) / kGridStep + 2, gh = (height - 1) / kGridStep + 2;
   cv::Mat grid(gh, gw, CV_64FC2);
-  for (int j = 0; j < gh; ++j) {
-    for (int i = 0; i < gw; ++i) {
-      const double x = i * kGridStep, y = j * kGridStep;
-      const cv::Point2d f = spline(x, y);
-      grid.at<cv::Vec2d>(j, i) = {f.x - x, f.y - y};
+  const auto fill_grid = [&](const ThinPlateSpline& spline) {
+    for (int j = 0; j < gh; ++j) {
+      for (int i = 0; i < gw; ++i) {
+        const double x = i * kGridStep, y = j * kGridStep;
+        const cv::Point2d f = spline(x, y);
+        grid.at<cv::Vec2d>(j, i) = {f.x - x, f.y - y};
+      }
     }
-  }
+  };
   const auto min_jacobian = [&](double s) {
     double lowest = 1e30;
     for (int j = 0; j + 1 < gh; ++j) {
       for (int i = 0; i + 1 < gw; ++i) {
+        const int x = std::min(width - 1, i * kGridStep + kGridStep / 2);
+        const int y = std::min(height - 1, j * kGridStep + kGridStep / 2);
+        if (!hidden.empty() && hidden.at<uint8_t>(y, x)) continue;
         const cv::Vec2d d = grid.at<cv::Vec2d>(j, i);
         const cv::Vec2d dx = (grid.at<cv::Vec2d>(j, i + 1) - d) / kGridStep;
         const cv::Vec2d dy = (grid.at<cv::Vec2d>(j + 1, i) - d) / kGridStep;
@@ -138,6 +148,20 @@ PhotoWarp warp_photo(const cv::Mat& photo, const std::vector<cv::Point2d>& from,
   };
   PhotoWarp warp;
   warp.control_points = static_cast<int>(centres.size());
+  // The smallest ridge that does not fold; else the largest, weakened until it does not.
+  for (const double ridge : kRidges) {
+    const ThinPlateSpline spline(centres, values, unit, ridge);
+    fill_grid(spline);
+    warp.ridge = ridge;
+    warp.min_jacobian = min_jacobian(1.0);
+    warp.control_error_px = 0;
+    for (size_t i = 0; i < centres.size(); ++i) {
+      const cv::Point2d f = spline(centres[i].x, centres[i].y);
+      warp.control_error_px =
+          std::max(warp.control_error_px, std::hypot(f.x - values[i].x, f.y - values[i].y));
+    }
+    if (warp.min_jacobian >= kMinJacobian) break;
+  }
   for (const double s : kStrengths) {
     warp.strength = s;
     warp.min_jacobian = min_jacobian(s);

@@ -19,14 +19,20 @@ struct PhotoWarp {
   double strength = 1;
   double min_jacobian = 1;  // smallest determinant of the map's Jacobian as applied (> 0)
   double max_shift_px = 0;  // largest |map(p) - p|
-  int control_points = 0;   // the moving points and the border's
+  // The spline's ridge (0 would interpolate the points exactly) and how far, at strength 1, it
+  // then leaves a control point from its target.
+  double ridge = 0;
+  double control_error_px = 0;
+  int control_points = 0;  // the moving points and the border's
 };
 
 // `from` and `to`: the same points before and after (pixels of `photo`, which is 8-bit, any
 // channels); at most a few thousand (the spline's system is dense). Points outside the image
-// are ignored. Throws p3d::Error(kInvalidArgument) for an empty image, mismatched or fewer
-// than 3 usable points.
+// are ignored. `hidden`, when given, is CV_8U of the photo's size, non-zero where something
+// else will cover the output (the head drawn in): a fold there is not seen, so it does not
+// weaken the warp. Throws p3d::Error(kInvalidArgument) for an empty image, mismatched or
+// fewer than 3 usable points, a mask of another size or type.
 PhotoWarp warp_photo(const cv::Mat& photo, const std::vector<cv::Point2d>& from,
-                     const std::vector<cv::Point2d>& to);
+                     const std::vector<cv::Point2d>& to, const cv::Mat& hidden = {});
 
 }  // namespace p3d::portrait

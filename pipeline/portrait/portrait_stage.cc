@@ -147,36 +147,43 @@ PortraitResult run_portrait(const cv::Mat& photo, const cv::Mat& style,
     // The stylized mesh in the photo's frame and pose; the photo follows its vertices.
     r.face_mesh = geo.mesh;
     r.face_mesh.vertices = geometry::canonical_to_photo(geo, geo.mesh.vertices) * r.scale;
+    // The stylized head at the photo's pose, and the part of it that covers the photo whole
+    // (its outline less the feather): folds of the warp there are not seen.
     auto start = Clock::now();
+    render::RenderOptions render_options;
+    render_options.texture_width = texture.cols;
+    render_options.texture_height = texture.rows;
+    const render::RenderBuffers buffers =
+        render::render(r.face_mesh, render::photo_camera(small.cols, small.rows), render_options);
+    const double face_width =
+        r.face_mesh.vertices.col(0).maxCoeff() - r.face_mesh.vertices.col(0).minCoeff();
+    const int feather = std::max(1, static_cast<int>(std::lround(kFeatherFraction * face_width)));
+    const auto eroded = [&](int by) {
+      cv::Mat out;
+      cv::erode(buffers.coverage, out,
+                cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * by + 1, 2 * by + 1)));
+      return out;
+    };
+    cv::GaussianBlur(eroded(feather), r.face_mask, cv::Size(), 0.5 * feather);
+    const cv::Mat hidden = eroded(2 * feather) > 0.999f;
+    r.render_seconds = seconds_since(start);
+
     // The warp's control points are the mesh's rim, where the render meets the warped photo and
     // the two must agree. Inside, the render covers the photo; interior vertices as well made
     // the spline fold between close points that moved apart (Obama x Picasso: Jacobian -29 at
     // every 12th vertex, -4 at every 48th, +0.46 with the rim alone).
+    start = Clock::now();
     const std::vector<int> controls = rim_vertices(r.face_mesh.faces, r.face_mesh.vertices.rows());
     std::vector<cv::Point2d> from, to;
     for (const int v : controls) {
       from.emplace_back(photo_mesh.vertices(v, 0), photo_mesh.vertices(v, 1));
       to.emplace_back(r.face_mesh.vertices(v, 0), r.face_mesh.vertices(v, 1));
     }
-    r.warp = warp_photo(small, from, to);
+    r.warp = warp_photo(small, from, to, hidden);
     r.warp_seconds = seconds_since(start);
 
-    // The stylized head at the photo's pose, feathered in inside its outline.
     start = Clock::now();
-    render::RenderOptions render_options;
-    render_options.texture_width = texture.cols;
-    render_options.texture_height = texture.rows;
-    const render::RenderBuffers buffers =
-        render::render(r.face_mesh, render::photo_camera(small.cols, small.rows), render_options);
     const cv::Mat head = render::shade(buffers, texture, r.warp.image);
-    const double face_width =
-        r.face_mesh.vertices.col(0).maxCoeff() - r.face_mesh.vertices.col(0).minCoeff();
-    const int feather = std::max(1, static_cast<int>(std::lround(kFeatherFraction * face_width)));
-    cv::Mat inner;
-    cv::erode(
-        buffers.coverage, inner,
-        cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * feather + 1, 2 * feather + 1)));
-    cv::GaussianBlur(inner, r.face_mask, cv::Size(), 0.5 * feather);
     cv::Mat alpha;
     cv::cvtColor(r.face_mask, alpha, cv::COLOR_GRAY2BGR);
     cv::Mat warped_f, head_f;
@@ -184,7 +191,7 @@ PortraitResult run_portrait(const cv::Mat& photo, const cv::Mat& style,
     head.convertTo(head_f, CV_32FC3);
     cv::Mat blended = warped_f + alpha.mul(head_f - warped_f);
     blended.convertTo(r.start, CV_8UC3);
-    r.render_seconds = seconds_since(start);
+    r.render_seconds += seconds_since(start);
     r.warp.image.release();
     r.warp.map.release();
   }
@@ -224,6 +231,8 @@ nlohmann::json portrait_summary(const PortraitResult& r, const PortraitOptions& 
     j["warp"] = {{"strength", r.warp.strength},
                  {"min_jacobian", r.warp.min_jacobian},
                  {"max_shift_px", r.warp.max_shift_px},
+                 {"ridge", r.warp.ridge},
+                 {"control_error_px", r.warp.control_error_px},
                  {"control_points", r.warp.control_points}};
   }
   return j;

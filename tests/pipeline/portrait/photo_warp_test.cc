@@ -78,6 +78,12 @@ TEST(PhotoWarp, AWarpThatWouldFoldIsWeakenedUntilItDoesNot) {
   const PhotoWarp warp = warp_photo(photo, from, to);
   EXPECT_LT(warp.strength, 1.0);
   EXPECT_GE(warp.min_jacobian, 0.25);
+  // Where something else covers the picture (the head drawn in), the fold is not seen.
+  cv::Mat hidden = cv::Mat::zeros(photo.size(), CV_8U);
+  hidden(cv::Rect(60, 30, 80, 100)).setTo(1);
+  const PhotoWarp covered = warp_photo(photo, from, to, hidden);
+  EXPECT_GT(covered.strength, warp.strength);
+  EXPECT_GE(covered.min_jacobian, 0.25);
 }
 
 TEST(PhotoWarp, RejectsWhatItCannotWarp) {
