@@ -304,29 +304,37 @@ Exec clamp_or_binary(Builder& b, bool maximum) {
   return binary(maximum ? torch::maximum : torch::minimum);
 }
 
-// Conv2D, _FusedConv2D, DepthwiseConv2dNative and FusedDepthwiseConv2dNative. The filter (and
-// bias, Prelu slopes) are converted once to torch's layout; the NHWC input is viewed as a
-// channels-last NCHW tensor, so no copy happens on the way in or out.
+// A TF filter in torch's layout: HWIO -> OIHW, or for depthwise [kh, kw, in, mult] ->
+// [in * mult, 1, kh, kw] (output channel c * mult + m as in TF); channels-last, as the NHWC
+// input is viewed.
+torch::Tensor torch_filter(const torch::Tensor& filter, bool depthwise) {
+  const torch::Tensor w =
+      depthwise ? filter.permute({2, 3, 0, 1}).reshape({-1, 1, filter.size(0), filter.size(1)})
+                : filter.permute({3, 2, 0, 1});
+  return w.contiguous(torch::MemoryFormat::ChannelsLast);
+}
+
+// Conv2D, _FusedConv2D, DepthwiseConv2dNative and FusedDepthwiseConv2dNative. A constant filter
+// (and bias, Prelu slopes) is converted once to torch's layout; a filter computed in the graph
+// (a variable passed into a tf.cond branch) is converted on each run. The NHWC input is viewed
+// as a channels-last NCHW tensor, so no copy happens on the way in or out.
 Exec make_conv(Builder& b, bool depthwise, bool fused) {
   b.need_inputs(2);
-  torch::Tensor filter = b.require_constant(1, "the filter").to(torch::kFloat);
-  if (filter.dim() != 4) fail_model("filter must be 4-D " + b.where());
-  const Attrs& a = b.attrs();
-  Window w = read_window(a, b.where(), filter.size(0), filter.size(1));
-  int64_t groups = 1;
-  torch::Tensor weight;
-  if (depthwise) {
-    // [kh, kw, in, mult] -> [in * mult, 1, kh, kw]; output channel c * mult + m as in TF.
-    groups = filter.size(2);
-    weight = filter.permute({2, 3, 0, 1}).reshape({-1, 1, filter.size(0), filter.size(1)});
-  } else {
-    weight = filter.permute({3, 2, 0, 1});  // HWIO -> OIHW
+  const std::optional<torch::Tensor> constant_filter = b.constant(1);
+  torch::Tensor weight;  // undefined = read from the input on each run
+  if (constant_filter) {
+    const torch::Tensor filter = constant_filter->to(torch::kFloat);
+    if (filter.dim() != 4) fail_model("filter must be 4-D " + b.where());
+    weight = torch_filter(filter, depthwise);
   }
-  weight = weight.contiguous(torch::MemoryFormat::ChannelsLast);
-  const int64_t out_channels = weight.size(0);
+  const Attrs& a = b.attrs();
+  // The kernel size is set per run from the filter; read_window only checks the attributes.
+  const Window window = read_window(a, b.where(), 1, 1);
   torch::Tensor bias;  // undefined = none
   Activation act;
   if (fused) {
+    if (!weight.defined()) fail_model("a fused convolution needs a constant filter " + b.where());
+    const int64_t out_channels = weight.size(0);
     std::vector<std::string> ops = a.strs("fused_ops");
     size_t arg = 2;
     for (size_t k = 0; k < ops.size(); ++k) {
@@ -351,29 +359,41 @@ Exec make_conv(Builder& b, bool depthwise, bool fused) {
       }
     }
   }
-  return [w, weight, bias, act, groups](const Tensors& in) {
+  return [window, weight, bias, act, depthwise](const Tensors& in) {
     torch::Tensor x = in[0];
     if (x.dim() != 4) {
       throw Error(ErrorCode::kInvalidArgument, "convolution input must be 4-D NHWC");
     }
+    torch::Tensor wt = weight;
+    if (!wt.defined()) {
+      if (in[1].dim() != 4) throw Error(ErrorCode::kInvalidArgument, "filter must be 4-D");
+      wt = torch_filter(in[1].to(torch::kFloat), depthwise);
+    }
+    Window w = window;
+    w.kh = wt.size(2);
+    w.kw = wt.size(3);
+    const int64_t groups = depthwise ? x.size(3) : 1;
     Pads p = window_pads(w, x.size(1), x.size(2));
     std::vector<int64_t> padding{p.top, p.left};
     if (!p.symmetric()) {
       x = pad_hw(x, p, 0.0);
       padding = {0, 0};
     }
-    torch::Tensor y = torch::conv2d(x.permute({0, 3, 1, 2}), weight, bias, {w.sh, w.sw}, padding,
+    torch::Tensor y = torch::conv2d(x.permute({0, 3, 1, 2}), wt, bias, {w.sh, w.sw}, padding,
                                     {w.dh, w.dw}, groups);
     return Tensors{activate(y.permute({0, 2, 3, 1}), act)};
   };
 }
 
+// The window of MaxPool and AvgPool: ksize [1, h, w, 1], strides and padding.
+Window pool_window(const Builder& b) {
+  std::vector<int64_t> k = b.attrs().ints("ksize");
+  if (k.size() != 4 || k[0] != 1 || k[3] != 1) fail_model("ksize must be [1,h,w,1] " + b.where());
+  return read_window(b.attrs(), b.where(), k[1], k[2]);
+}
+
 Exec make_max_pool(Builder& b) {
-  const Attrs& a = b.attrs();
-  std::vector<int64_t> k = a.ints("ksize");
-  if (k.size() != 4 || k[0] != 1 || k[3] != 1)
-    fail_model("MaxPool ksize must be [1,h,w,1] " + b.where());
-  Window w = read_window(a, b.where(), k[1], k[2]);
+  const Window w = pool_window(b);
   return [w](const Tensors& in) {
     torch::Tensor x = in[0];
     Pads p = window_pads(w, x.size(1), x.size(2));
@@ -386,6 +406,22 @@ Exec make_max_pool(Builder& b) {
     torch::Tensor y =
         torch::max_pool2d(x.permute({0, 3, 1, 2}), {w.kh, w.kw}, {w.sh, w.sw}, padding);
     return Tensors{y.permute({0, 2, 3, 1})};
+  };
+}
+
+// TF's average pool divides by the window's pixels inside the image, not by the window size.
+Exec make_avg_pool(Builder& b) {
+  const Window w = pool_window(b);
+  return [w](const Tensors& in) {
+    const torch::Tensor& x = in[0];
+    const Pads p = window_pads(w, x.size(1), x.size(2));
+    const auto pool = [&w](const torch::Tensor& nhwc) {
+      return torch::avg_pool2d(nhwc.permute({0, 3, 1, 2}), {w.kh, w.kw}, {w.sh, w.sw})
+          .permute({0, 2, 3, 1});
+    };
+    if (p.top + p.bottom + p.left + p.right == 0) return Tensors{pool(x)};
+    const torch::Tensor inside = pool(pad_hw(torch::ones({1, x.size(1), x.size(2), 1}), p, 0.0));
+    return Tensors{pool(pad_hw(x, p, 0.0)) / inside};
   };
 }
 
@@ -424,22 +460,19 @@ Exec make_matmul(Builder& b) {
   };
 }
 
-// TensorFlow's ResizeBilinear along one axis: legacy (src = dst * in / out), half-pixel or
-// align-corners source coordinates, neighbours clamped to the edge.
-torch::Tensor resize_axis(const torch::Tensor& x, int64_t dim, int64_t out, bool align_corners,
-                          bool half_pixel) {
+// TensorFlow's legacy ResizeBilinear along one axis (src = dst * in / out, neighbours clamped
+// to the edge), which torch has no mode for.
+torch::Tensor resize_axis_legacy(const torch::Tensor& x, int64_t dim, int64_t out) {
   const int64_t in = x.size(dim);
   if (in == out) return x;
-  const float scale = (align_corners && out > 1) ? static_cast<float>(in - 1) / (out - 1)
-                                                 : static_cast<float>(in) / out;
+  const float scale = static_cast<float>(in) / out;
   std::vector<int64_t> lo(out), hi(out);
   std::vector<float> frac(out);
   for (int64_t j = 0; j < out; ++j) {
-    float src = half_pixel ? (j + 0.5f) * scale - 0.5f : j * scale;
-    float fl = std::floor(src);
+    const float src = j * scale;
+    const float fl = std::floor(src);
     lo[j] = std::clamp<int64_t>(static_cast<int64_t>(fl), 0, in - 1);
-    hi[j] = std::clamp<int64_t>(static_cast<int64_t>(std::ceil(src)), 0, in - 1);
-    if (!half_pixel) hi[j] = std::min<int64_t>(static_cast<int64_t>(fl) + 1, in - 1);
+    hi[j] = std::min<int64_t>(static_cast<int64_t>(fl) + 1, in - 1);
     frac[j] = src - fl;
   }
   std::vector<int64_t> shape(x.dim(), 1);
@@ -450,15 +483,31 @@ torch::Tensor resize_axis(const torch::Tensor& x, int64_t dim, int64_t out, bool
   return a + (c - a) * w;
 }
 
+// The size is read once when constant; sizes computed from the input's shape (RVM scales by
+// its downsample_ratio input) are read on each run.
 Exec make_resize_bilinear(Builder& b) {
   b.need_inputs(2);
-  std::vector<int64_t> size = int_values(b.require_constant(1, "the size"));
-  if (size.size() != 2) fail_model("ResizeBilinear size must have 2 values " + b.where());
+  std::vector<int64_t> fixed;
+  if (const std::optional<torch::Tensor> size = b.constant(1)) {
+    fixed = int_values(*size);
+    if (fixed.size() != 2) fail_model("ResizeBilinear size must have 2 values " + b.where());
+  }
   const bool align = b.attrs().boolean("align_corners");
   const bool half = b.attrs().boolean("half_pixel_centers");
-  return [size, align, half](const Tensors& in) {
-    torch::Tensor x = in[0].to(torch::kFloat);
-    return Tensors{resize_axis(resize_axis(x, 1, size[0], align, half), 2, size[1], align, half)};
+  return [fixed, align, half](const Tensors& in) {
+    const std::vector<int64_t> size = fixed.empty() ? int_values(in[1]) : fixed;
+    if (size.size() != 2 || size[0] <= 0 || size[1] <= 0) {
+      throw Error(ErrorCode::kInvalidArgument, "ResizeBilinear size must be 2 positive values");
+    }
+    const torch::Tensor x = in[0].to(torch::kFloat);
+    if (align || half) {
+      // TF's align-corners and half-pixel coordinates are torch's align_corners true and false
+      // (both clamp the neighbours to the edge); its channels-last kernel is several times
+      // faster than two gathers at RVM's full-resolution refiner.
+      return Tensors{torch::upsample_bilinear2d(x.permute({0, 3, 1, 2}), {size[0], size[1]}, align)
+                         .permute({0, 2, 3, 1})};
+    }
+    return Tensors{resize_axis_legacy(resize_axis_legacy(x, 1, size[0]), 2, size[1])};
   };
 }
 
@@ -510,6 +559,91 @@ torch::Tensor strided_slice(const torch::Tensor& input, const std::vector<int64_
   return x;
 }
 
+// SpaceToBatchND: the M spatial dimensions after the batch are zero-padded, then each block
+// offset (row-major over the block) becomes a batch slice: out[(offset) * N + n] holds the
+// pixels padded[n, i * block + offset]. An atrous convolution in TF is this, a plain
+// convolution, and BatchToSpaceND.
+torch::Tensor space_to_batch(const torch::Tensor& x, const std::vector<int64_t>& block,
+                             const std::vector<int64_t>& pads) {
+  const int64_t m = static_cast<int64_t>(block.size());
+  if (pads.size() != block.size() * 2 || x.dim() < m + 1) {
+    throw Error(ErrorCode::kInvalidArgument, "SpaceToBatchND: block and paddings do not match");
+  }
+  std::vector<int64_t> torch_pads;  // torch wants the last dimension first
+  for (int64_t d = x.dim() - 1; d >= 1; --d) {
+    torch_pads.push_back(d <= m ? pads[2 * (d - 1)] : 0);
+    torch_pads.push_back(d <= m ? pads[2 * (d - 1) + 1] : 0);
+  }
+  const torch::Tensor padded = torch::constant_pad_nd(x, torch_pads, 0.0);
+  std::vector<int64_t> split{padded.size(0)}, perm, out{padded.size(0)};
+  for (int64_t d = 0; d < m; ++d) {
+    if (block[d] <= 0 || padded.size(d + 1) % block[d] != 0) {
+      throw Error(ErrorCode::kInvalidArgument, "SpaceToBatchND: padded size not divisible");
+    }
+    split.push_back(padded.size(d + 1) / block[d]);
+    split.push_back(block[d]);
+    perm.push_back(2 + 2 * d);
+    out[0] *= block[d];
+    out.push_back(padded.size(d + 1) / block[d]);
+  }
+  perm.push_back(0);
+  for (int64_t d = 0; d < m; ++d) perm.push_back(1 + 2 * d);
+  for (int64_t d = m + 1; d < x.dim(); ++d) {
+    perm.push_back(static_cast<int64_t>(split.size()));
+    split.push_back(padded.size(d));
+    out.push_back(padded.size(d));
+  }
+  return padded.reshape(split).permute(perm).reshape(out);
+}
+
+// BatchToSpaceND, the inverse: batch slices back to block offsets, then `crops` cut from the
+// start and end of each spatial dimension.
+torch::Tensor batch_to_space(const torch::Tensor& x, const std::vector<int64_t>& block,
+                             const std::vector<int64_t>& crops) {
+  const int64_t m = static_cast<int64_t>(block.size());
+  int64_t blocks = 1;
+  for (int64_t b : block) blocks *= b;
+  if (crops.size() != block.size() * 2 || x.dim() < m + 1 || blocks <= 0 ||
+      x.size(0) % blocks != 0) {
+    throw Error(ErrorCode::kInvalidArgument, "BatchToSpaceND: block and crops do not match");
+  }
+  std::vector<int64_t> split(block), perm{m}, out{x.size(0) / blocks};
+  split.push_back(x.size(0) / blocks);
+  for (int64_t d = 0; d < m; ++d) {
+    split.push_back(x.size(d + 1));
+    perm.push_back(m + 1 + d);
+    perm.push_back(d);
+    out.push_back(x.size(d + 1) * block[d]);
+  }
+  for (int64_t d = m + 1; d < x.dim(); ++d) {
+    perm.push_back(static_cast<int64_t>(split.size()));
+    split.push_back(x.size(d));
+    out.push_back(x.size(d));
+  }
+  torch::Tensor y = x.reshape(split).permute(perm).reshape(out);
+  for (int64_t d = 0; d < m; ++d) {
+    const int64_t begin = crops[2 * d], end = y.size(d + 1) - crops[2 * d + 1];
+    if (begin < 0 || end < begin) throw Error(ErrorCode::kInvalidArgument, "BatchToSpaceND crops");
+    y = y.slice(d + 1, begin, end);
+  }
+  return y;
+}
+
+// Split and SplitV: `sizes` may hold one -1, the rest of the axis.
+Tensors split_sizes(const torch::Tensor& x, int64_t axis, std::vector<int64_t> sizes) {
+  axis = normalize_axis(axis, x.dim());
+  int64_t known = 0, unknown = -1;
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    if (sizes[i] < 0) {
+      unknown = static_cast<int64_t>(i);
+    } else {
+      known += sizes[i];
+    }
+  }
+  if (unknown >= 0) sizes[unknown] = x.size(axis) - known;
+  return torch::split_with_sizes(x, sizes, axis);
+}
+
 const std::map<std::string, OpFactory>& op_table() {
   static const std::map<std::string, OpFactory> table = [] {
     std::map<std::string, OpFactory> t;
@@ -519,6 +653,7 @@ const std::map<std::string, OpFactory>& op_table() {
     t["DepthwiseConv2dNative"] = [](Builder& b) { return make_conv(b, true, false); };
     t["FusedDepthwiseConv2dNative"] = [](Builder& b) { return make_conv(b, true, true); };
     t["MaxPool"] = make_max_pool;
+    t["AvgPool"] = make_avg_pool;
     t["MatMul"] = make_matmul;
     t["_FusedMatMul"] = make_matmul;
     t["ResizeBilinear"] = make_resize_bilinear;
@@ -685,6 +820,74 @@ const std::map<std::string, OpFactory>& op_table() {
         return Tensors{torch::stack(in, normalize_axis(axis, in[0].dim() + 1))};
       };
     };
+    t["Split"] = [](Builder& b) {
+      const int64_t n = b.attrs().integer("num_split", 1);
+      const int64_t axis = b.require_constant(0, "the axis").item<int64_t>();
+      return [n, axis](const Tensors& in) {
+        const int64_t size = in[1].size(normalize_axis(axis, in[1].dim()));
+        if (n <= 0 || size % n != 0) {
+          throw Error(ErrorCode::kInvalidArgument, "Split: the axis does not divide evenly");
+        }
+        return split_sizes(in[1], axis, std::vector<int64_t>(n, size / n));
+      };
+    };
+    t["SplitV"] = [](Builder& b) {
+      const std::vector<int64_t> sizes = int_values(b.require_constant(1, "the sizes"));
+      const int64_t axis = b.require_constant(2, "the axis").item<int64_t>();
+      return [sizes, axis](const Tensors& in) { return split_sizes(in[0], axis, sizes); };
+    };
+    t["Slice"] = [](Builder&) {
+      return [](const Tensors& in) {
+        const std::vector<int64_t> begin = int_values(in[1]), size = int_values(in[2]);
+        if (begin.size() != size.size() || static_cast<int64_t>(begin.size()) != in[0].dim()) {
+          throw Error(ErrorCode::kInvalidArgument, "Slice: begin and size must match the rank");
+        }
+        torch::Tensor x = in[0];
+        for (size_t d = 0; d < begin.size(); ++d) {
+          const int64_t end = size[d] < 0 ? x.size(d) : begin[d] + size[d];  // -1 = to the end
+          if (begin[d] < 0 || end > x.size(d) || end < begin[d]) {
+            throw Error(ErrorCode::kInvalidArgument, "Slice: out of range");
+          }
+          x = x.slice(static_cast<int64_t>(d), begin[d], end);
+        }
+        return Tensors{x};
+      };
+    };
+    t["BroadcastTo"] = [](Builder&) {
+      return [](const Tensors& in) { return Tensors{in[0].expand(int_values(in[1]))}; };
+    };
+    t["SpaceToBatchND"] = [](Builder&) {
+      return [](const Tensors& in) {
+        return Tensors{space_to_batch(in[0], int_values(in[1]), int_values(in[2]))};
+      };
+    };
+    t["BatchToSpaceND"] = [](Builder&) {
+      return [](const Tensors& in) {
+        return Tensors{batch_to_space(in[0], int_values(in[1]), int_values(in[2]))};
+      };
+    };
+    // tf.cond as the converter exports it: Switch forwards its data to output 1 (pred true) or
+    // 0; the other output is dead (an undefined tensor), and so is every node reading it
+    // (run()), except Merge, which forwards its first live input and that input's index.
+    t["Switch"] = [](Builder&) {
+      return [](const Tensors& in) {
+        if (in[1].numel() != 1) throw Error(ErrorCode::kInvalidArgument, "Switch: pred not scalar");
+        return in[1].item<bool>() ? Tensors{torch::Tensor(), in[0]}
+                                  : Tensors{in[0], torch::Tensor()};
+      };
+    };
+    t["Merge"] = [](Builder&) {
+      return [](const Tensors& in) {
+        for (size_t k = 0; k < in.size(); ++k) {
+          if (in[k].defined()) {
+            return Tensors{in[k], torch::tensor(static_cast<int32_t>(k), torch::kInt)};
+          }
+        }
+        throw Error(ErrorCode::kInternal, "Merge: no live input");  // run() skips it then
+      };
+    };
+    // Only control edges (dropped) lead to and from a NoOp.
+    t["NoOp"] = [](Builder&) { return [](const Tensors&) { return Tensors{}; }; };
     return t;
   }();
   return table;
@@ -816,7 +1019,12 @@ std::shared_ptr<const GraphModel> GraphModel::load(const std::filesystem::path& 
         }
         if (all_const) {
           try {
-            node->constant = node->fn(args);
+            Tensors folded = node->fn(args);
+            // A Switch of constants keeps running: its dead output has no constant value.
+            if (std::all_of(folded.begin(), folded.end(),
+                            [](const torch::Tensor& t) { return t.defined(); })) {
+              node->constant = std::move(folded);
+            }
           } catch (const Error&) {
             throw;
           } catch (const std::exception& e) {
@@ -892,6 +1100,7 @@ std::map<std::string, torch::Tensor> GraphModel::run(
   for (const InputRef& t : targets) readers[t.node] += 1 << 20;  // never dropped
 
   std::vector<Tensors> values(n);
+  std::vector<char> dead(n, 0);
   for (int i = 0; i < n; ++i) {
     const Node& node = *nodes_[i];
     if (!needed[i] || !node.constant.empty()) continue;
@@ -921,23 +1130,37 @@ std::map<std::string, torch::Tensor> GraphModel::run(
     }
     Tensors args;
     args.reserve(node.inputs.size());
+    size_t dead_inputs = 0;
     for (const InputRef& r : node.inputs) {
       const Node& src = *nodes_[r.node];
+      if (dead[r.node]) {
+        ++dead_inputs;
+        args.emplace_back();
+        continue;
+      }
       const Tensors& v = src.constant.empty() ? values[r.node] : src.constant;
       if (r.slot >= static_cast<int>(v.size())) {
         throw Error(ErrorCode::kInternal, "tfjs model: node '" + node.name +
                                               "' reads missing output " +
                                               output_label(src.name, r.slot));
       }
+      if (!v[r.slot].defined()) ++dead_inputs;  // the output of a Switch that went the other way
       args.push_back(v[r.slot]);
     }
-    try {
-      values[i] = node.fn(args);
-    } catch (const Error& e) {
-      throw Error(e.code(), "tfjs model: node '" + node.name + "' (" + node.op + "): " + e.what());
-    } catch (const std::exception& e) {
-      throw Error(ErrorCode::kInvalidArgument, "tfjs model: node '" + node.name + "' (" + node.op +
-                                                   ") failed: " + torch_message(e));
+    // TensorFlow's dead-tensor rule: a node on the branch not taken does not run.
+    const bool merge = node.op == "Merge";
+    if (merge ? dead_inputs == args.size() : dead_inputs > 0) {
+      dead[i] = 1;
+    } else {
+      try {
+        values[i] = node.fn(args);
+      } catch (const Error& e) {
+        throw Error(e.code(),
+                    "tfjs model: node '" + node.name + "' (" + node.op + "): " + e.what());
+      } catch (const std::exception& e) {
+        throw Error(ErrorCode::kInvalidArgument, "tfjs model: node '" + node.name + "' (" +
+                                                     node.op + ") failed: " + torch_message(e));
+      }
     }
     for (const InputRef& r : node.inputs) {
       if (--readers[r.node] == 0) values[r.node].clear();
@@ -948,6 +1171,11 @@ std::map<std::string, torch::Tensor> GraphModel::run(
   for (size_t k = 0; k < wanted.size(); ++k) {
     const Node& node = *nodes_[targets[k].node];
     const Tensors& v = node.constant.empty() ? values[targets[k].node] : node.constant;
+    if (dead[targets[k].node] ||
+        (targets[k].slot < static_cast<int>(v.size()) && !v[targets[k].slot].defined())) {
+      throw Error(ErrorCode::kInvalidArgument,
+                  "tfjs model: node '" + node.name + "' is on a conditional branch not taken");
+    }
     if (targets[k].slot >= static_cast<int>(v.size())) {
       throw Error(
           ErrorCode::kInvalidArgument,

@@ -3,7 +3,8 @@
 // interface are NHWC float32 as TensorFlow defines them; internally convolutions run in NCHW with
 // weights prepared once at load time. run() uses differentiable torch ops only, so gradients flow
 // from any requested node back to the inputs; callers that need no gradients set their own
-// torch::NoGradGuard.
+// torch::NoGradGuard. Conditionals (tf.cond exported as Switch/Merge) follow TensorFlow's
+// dead-tensor rule: only the branch taken runs.
 
 #include <torch/torch.h>
 

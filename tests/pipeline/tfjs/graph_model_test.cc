@@ -331,6 +331,169 @@ TEST(TfjsOps, ResizeBilinearLegacyCoordinates) {
   EXPECT_TRUE(torch::allclose(y.flatten(), torch::tensor({0.0f, 0.5f, 1.0f, 1.0f}))) << y;
 }
 
+TEST(TfjsOps, SameAvgPoolDividesByTheCellsInside) {
+  // 3x3 window, stride 2 on a 1x4 row: 1 padded row above and below, the second window one
+  // padded column on the right; TF averages the cells inside the image only.
+  TinyModel t;
+  t.placeholder("x", {1, 1, 4, 1});
+  t.op("pool", "AvgPool", {"x"},
+       {{"padding", attr_s("SAME")},
+        {"strides", attr_ints({1, 2, 2, 1})},
+        {"ksize", attr_ints({1, 3, 3, 1})},
+        {"data_format", attr_s("NHWC")}});
+  auto m = GraphModel::load(t.write("avgpool"));
+  torch::Tensor y =
+      run_one(*m, torch::tensor({1.0f, 2.0f, 3.0f, 4.0f}).reshape({1, 1, 4, 1}), "pool");
+  // windows: columns 0..2 -> (1 + 2 + 3) / 3; columns 2..3 -> (3 + 4) / 2
+  EXPECT_TRUE(torch::allclose(y.flatten(), torch::tensor({2.0f, 3.5f}))) << y;
+}
+
+TEST(TfjsOps, ResizeBilinearHalfPixelAndAlignCornersToASizeComputedInTheGraph) {
+  // The size is twice the input's height and width, from its Shape (as RVM's decoder does).
+  TinyModel t;
+  t.placeholder("x", {1, -1, -1, 1});
+  t.const_i32("begin", {1});
+  t.const_i32("end", {3});
+  t.const_i32("step", {1});
+  t.const_i32("two", {2});
+  t.op("shape", "Shape", {"x"});
+  t.op("hw", "StridedSlice", {"shape", "begin", "end", "step"});
+  t.op("size", "Mul", {"hw", "two"});
+  t.op("half", "ResizeBilinear", {"x", "size"},
+       {{"align_corners", {{"b", false}}}, {"half_pixel_centers", {{"b", true}}}});
+  t.op("corners", "ResizeBilinear", {"x", "size"},
+       {{"align_corners", {{"b", true}}}, {"half_pixel_centers", {{"b", false}}}});
+  auto m = GraphModel::load(t.write("resize_runtime"));
+  auto out =
+      m->run({{"x", torch::tensor({0.0f, 1.0f}).reshape({1, 1, 2, 1})}}, {"half", "corners"});
+  ASSERT_EQ(out["half"].sizes(), (std::vector<int64_t>{1, 2, 4, 1}));
+  // Half-pixel: source = (dest + 0.5) / 2 - 0.5 = -0.25, 0.25, 0.75, 1.25, clamped at the edges.
+  EXPECT_TRUE(
+      torch::allclose(out["half"][0][1].flatten(), torch::tensor({0.0f, 0.25f, 0.75f, 1.0f})))
+      << out["half"];
+  // Align-corners: source = dest * (2 - 1) / (4 - 1).
+  EXPECT_TRUE(torch::allclose(out["corners"][0][0].flatten(),
+                              torch::tensor({0.0f, 1.0f / 3, 2.0f / 3, 1.0f})))
+      << out["corners"];
+}
+
+TEST(TfjsOps, AtrousDepthwiseConvThroughSpaceToBatch) {
+  // How the converter writes a 3x3 depthwise convolution with dilation 2 and SAME padding on a
+  // 5 x 6 input: pad 2 on each side (plus one row, to a multiple of the block), move the 2 x 2
+  // block offsets into the batch, convolve VALID, move them back and crop the extra row.
+  torch::manual_seed(4);
+  const torch::Tensor x = torch::randn({1, 5, 6, 2});
+  const torch::Tensor filter = torch::randn({3, 3, 2, 1});
+  TinyModel t;
+  t.placeholder("x", {1, 5, 6, 2});
+  t.const_f32("w", filter);
+  t.const_i32("block", {2, 2});
+  t.const_i32("pads", {2, 3, 2, 2});
+  t.const_i32("crops", {0, 1, 0, 0});
+  t.op("s2b", "SpaceToBatchND", {"x", "block", "pads"});
+  t.op("dw", "DepthwiseConv2dNative", {"s2b", "w"}, conv_attrs("VALID", 1));
+  t.op("b2s", "BatchToSpaceND", {"dw", "block", "crops"});
+  auto m = GraphModel::load(t.write("atrous"));
+  auto out = m->run({{"x", x}}, {"s2b", "b2s"});
+  EXPECT_EQ(out["s2b"].sizes(), (std::vector<int64_t>{4, 5, 5, 2}));
+  // Batch slice 1 is block offset (0, 1): padded rows 0, 2, ..., columns 1, 3, ...; padded
+  // (2, 3) is x(0, 1).
+  EXPECT_EQ(out["s2b"][1][1][1][0].item<float>(), x[0][0][1][0].item<float>());
+  const torch::Tensor y = out["b2s"];
+  ASSERT_EQ(y.sizes(), x.sizes());
+  torch::Tensor ref = torch::zeros_like(x);
+  auto xa = x.accessor<float, 4>();
+  auto fa = filter.accessor<float, 4>();
+  auto ra = ref.accessor<float, 4>();
+  for (int64_t oy = 0; oy < 5; ++oy) {
+    for (int64_t ox = 0; ox < 6; ++ox) {
+      for (int64_t c = 0; c < 2; ++c) {
+        for (int64_t ky = 0; ky < 3; ++ky) {
+          for (int64_t kx = 0; kx < 3; ++kx) {
+            const int64_t iy = oy + 2 * ky - 2, ix = ox + 2 * kx - 2;
+            if (iy >= 0 && ix >= 0 && iy < 5 && ix < 6)
+              ra[0][oy][ox][c] += xa[0][iy][ix][c] * fa[ky][kx][c][0];
+          }
+        }
+      }
+    }
+  }
+  EXPECT_TRUE(torch::allclose(y, ref, 1e-5, 1e-5)) << y - ref;
+}
+
+TEST(TfjsOps, DepthwiseConvWithAFilterComputedInTheGraph) {
+  // RVM passes its box filter into a tf.cond branch: the filter is not a constant there.
+  torch::manual_seed(5);
+  const torch::Tensor filter = torch::randn({3, 3, 3, 1});
+  const torch::Tensor x = torch::randn({1, 4, 5, 3});
+  TinyModel t;
+  t.placeholder("x", {1, 4, 5, 3});
+  t.placeholder("f", {3, 3, 3, 1});
+  t.op("passed", "Identity", {"f"});
+  t.op("dw", "DepthwiseConv2dNative", {"x", "passed"}, conv_attrs("SAME", 1));
+  auto m = GraphModel::load(t.write("runtime_filter"));
+  const torch::Tensor y = m->run({{"x", x}, {"f", filter}}, {"dw"}).at("dw");
+  const torch::Tensor ref = reference_conv(x, filter, 1, 1, 1, 4, 5, 1);
+  EXPECT_TRUE(torch::allclose(y, ref, 1e-5, 1e-5)) << y - ref;
+}
+
+TEST(TfjsOps, SplitSplitVSliceAndBroadcastTo) {
+  TinyModel t;
+  t.placeholder("x", {1, 2, 2, 4});
+  t.const_i32("axis", {3});
+  t.const_i32("sizes", {1, -1});
+  t.const_i32("begin", {0, 1, 0, 1});
+  t.const_i32("extent", {-1, 1, 2, 2});
+  t.const_f32("row", torch::tensor({1.0f, 2.0f, 3.0f, 4.0f}).reshape({1, 1, 1, 4}));
+  t.op("split", "Split", {"axis", "x"}, {{"num_split", {{"i", "2"}}}});
+  t.op("splitv", "SplitV", {"x", "sizes", "axis"}, {{"num_split", {{"i", "2"}}}});
+  t.op("slice", "Slice", {"x", "begin", "extent"});
+  t.op("shape", "Shape", {"x"});
+  t.op("wide", "BroadcastTo", {"row", "shape"});
+  auto m = GraphModel::load(t.write("split"));
+  const torch::Tensor x = torch::arange(16, torch::kFloat).reshape({1, 2, 2, 4});
+  auto out = m->run({{"x", x}}, {"split:0", "split:1", "splitv:0", "splitv:1", "slice", "wide"});
+  using torch::indexing::Slice;
+  EXPECT_TRUE(torch::equal(out["split:0"], x.index({Slice(), Slice(), Slice(), Slice(0, 2)})));
+  EXPECT_TRUE(torch::equal(out["split:1"], x.index({Slice(), Slice(), Slice(), Slice(2, 4)})));
+  EXPECT_TRUE(torch::equal(out["splitv:0"], x.index({Slice(), Slice(), Slice(), Slice(0, 1)})));
+  EXPECT_TRUE(torch::equal(out["splitv:1"], x.index({Slice(), Slice(), Slice(), Slice(1, 4)})));
+  EXPECT_TRUE(
+      torch::equal(out["slice"], x.index({Slice(), Slice(1, 2), Slice(0, 2), Slice(1, 3)})));
+  ASSERT_EQ(out["wide"].sizes(), x.sizes());
+  EXPECT_EQ(out["wide"][0][1][0][2].item<float>(), 3.0f);
+}
+
+TEST(TfjsRun, SwitchAndMergeRunOnlyTheBranchTaken) {
+  // tf.cond(ratio == 1, lambda: x, lambda: x * 2) as the converter writes it, with a node on
+  // the false branch that fails whenever it runs.
+  TinyModel t;
+  t.placeholder("x", {1, 2});
+  t.placeholder("ratio", {});
+  t.const_f32("one", torch::tensor(1.0f));
+  t.const_f32("two", torch::tensor(2.0f));
+  t.const_i32("bad_shape", {3, 5});
+  t.op("pred", "Equal", {"ratio", "one"});
+  t.op("switch", "Switch", {"x", "pred"});
+  t.op("then", "Identity", {"switch:1"});
+  t.op("else", "Mul", {"switch:0", "two"});
+  t.op("trap", "Reshape", {"switch:0", "bad_shape"});
+  t.op("merged", "Merge", {"then", "else"});
+  t.op("trapped", "Merge", {"then", "trap"});
+  auto m = GraphModel::load(t.write("cond"));
+  const torch::Tensor x = torch::tensor({1.0f, -3.0f}).reshape({1, 2});
+  auto taken =
+      m->run({{"x", x}, {"ratio", torch::tensor(1.0f)}}, {"merged", "merged:1", "trapped"});
+  EXPECT_TRUE(torch::equal(taken["merged"], x));
+  EXPECT_EQ(taken["merged:1"].item<int>(), 0);
+  EXPECT_TRUE(torch::equal(taken["trapped"], x));
+  EXPECT_THROW(m->run({{"x", x}, {"ratio", torch::tensor(1.0f)}}, {"else"}), Error);  // not taken
+  auto other = m->run({{"x", x}, {"ratio", torch::tensor(0.5f)}}, {"merged", "merged:1"});
+  EXPECT_TRUE(torch::equal(other["merged"], x * 2));
+  EXPECT_EQ(other["merged:1"].item<int>(), 1);
+  EXPECT_THROW(m->run({{"x", x}, {"ratio", torch::tensor(0.5f)}}, {"trapped"}), Error);
+}
+
 TEST(TfjsRun, GradientsFlowToTheInput) {
   TinyModel t;
   t.placeholder("x", {1, 2, 2, 2});
