@@ -320,7 +320,7 @@ paths:
       - name: name
         in: path
         required: true
-        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, portrait.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png, rig.json, reenactment.webm, animation.json]}
+        schema: {type: string, enum: [model.glb, texture.png, texture_content.png, views.png, portrait.png, portrait.glb, portrait_views.png, result.json, landmarks.json, preview.png, landmarks_content.png, landmarks_style.png, rig.json, reenactment.webm, animation.json]}
       - $ref: '#/components/parameters/IfNoneMatch'
       - $ref: '#/components/parameters/Range'
     get:
@@ -529,6 +529,16 @@ components:
             How strongly the portrait's face keeps the stylized head drawn into it (a perceptual
             term towards it, paper section 6.4); 0 lets the whole-picture style repaint the face
             too.
+        bust:
+          type: boolean
+          default: true
+          description: >-
+            Also make `portrait.glb`, a bust with hair and shoulders: the portrait's person (a
+            matting network's matte) as one mesh, its depth the silhouette inflated and blended
+            into the stylized face mesh's, its texture `portrait.png`, in the same canonical head
+            pose as `model.glb`; and `portrait_views.png`, its views at the face's yaw and pitch
+            set. Needs `portrait`. A bust that cannot be made (no person found) never fails the
+            job: `result.json` `bust.skipped` says why.
         iterations: {type: integer, minimum: 1, maximum: 5000}
         view_size: {type: integer, minimum: 64, maximum: 1024}
         texture_size: {type: integer, minimum: 128, maximum: 4096, description: A power of two.}
@@ -674,7 +684,7 @@ components:
           type: object
           additionalProperties: false
           required: [preset, seed, style_weight, content_weight, geometry_scale, portrait,
-                     portrait_guide_weight, webhook, webhook_events_filter]
+                     portrait_guide_weight, bust, webhook, webhook_events_filter]
           properties:
             preset:
               type: object
@@ -701,6 +711,13 @@ components:
                 default: {type: boolean}
                 choices: {type: array, items: {type: boolean}}
             portrait_guide_weight: {$ref: '#/components/schemas/Range'}
+            bust:
+              type: object
+              additionalProperties: false
+              required: [default, choices]
+              properties:
+                default: {type: boolean}
+                choices: {type: array, items: {type: boolean}}
             webhook:
               type: object
               additionalProperties: false

@@ -142,9 +142,10 @@ int run_bench(Args& args) {
   json runs = json::array();
   // pict_%: the pictures a client watches a job by (stage_seconds.pictures) as a share of the
   // whole job's wall time (issue 12 keeps it under 3 %).
-  std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %6s %8s %8s %9s %7s %7s\n", "preset", "pair",
-              "iters", "view", "geom_s", "tex_s", "export_s", "score_s", "pict_s", "pict_%",
-              "total_s", "s/iter", "peak_MiB", "id_cos", "style_d");
+  // portr_s and bust_s: the whole portrait (portrait.png) and its bust (portrait.glb).
+  std::printf("%-8s %-46s %5s %5s %8s %8s %8s %8s %8s %8s %8s %6s %8s %8s %9s %7s %7s\n", "preset",
+              "pair", "iters", "view", "geom_s", "tex_s", "portr_s", "bust_s", "export_s",
+              "score_s", "pict_s", "pict_%", "total_s", "s/iter", "peak_MiB", "id_cos", "style_d");
   for (const std::string& preset : presets) {
     for (const Pair& pair : pairs) {
       const fs::path dir = out / preset / pair.name;
@@ -188,11 +189,14 @@ int run_bench(Args& args) {
       };
       const double pictures = number_at(result, json::json_pointer("/stage_seconds/pictures"));
       std::printf(
-          "%-8s %-46s %5.0f %5.0f %8.1f %8.1f %8.1f %8.1f %8.2f %6.2f %8.1f %8.3f %9.0f %7.3f "
-          "%7.3f\n",
+          "%-8s %-46s %5.0f %5.0f %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f %8.2f %6.2f %8.1f %8.3f "
+          "%9.0f "
+          "%7.3f %7.3f\n",
           preset.c_str(), pair.name.c_str(), iterations, number_at(result, tex / "view_size"),
           number_at(result, json::json_pointer("/stage_seconds/geometry")),
           number_at(result, json::json_pointer("/stage_seconds/texture")),
+          number_at(result, json::json_pointer("/stage_seconds/portrait")),
+          number_at(result, json::json_pointer("/stage_seconds/bust")),
           number_at(result, json::json_pointer("/stage_seconds/export")),
           number_at(result, json::json_pointer("/stage_seconds/scoring")), pictures,
           100 * pictures / child.wall_seconds, child.wall_seconds,

@@ -42,7 +42,7 @@ int run_stylize_command(Args& args) {
               "driving",
               "identity-weight",
               "portrait-guide-weight"},
-             {"no-views", "no-portrait"});
+             {"no-views", "no-portrait", "no-bust"});
   if (args.help()) return 0;
   args.expect_positionals(0, 0, "flags only (see --help)");
   for (const char* required : {"content", "style", "out"}) {
@@ -91,8 +91,9 @@ P3D_COMMAND(
     "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
     "[--feature-net NAME] [--precision auto|float32|bfloat16] [--score-every N] "
     "[--preview-every N] [--detail-levels N] [--identity-weight W] [--profile TRACE.json] "
-    "[--no-views] [--no-portrait] [--portrait-guide-weight W] [--driving VIDEO]",
-    "stylize a photo after an artwork: model.glb, texture, views, portrait.png, result.json; with "
+    "[--no-views] [--no-portrait] [--no-bust] [--portrait-guide-weight W] [--driving VIDEO]",
+    "stylize a photo after an artwork: model.glb, texture, views, portrait.png, portrait.glb, "
+    "result.json; with "
     "--driving, the head animated by the video (reenactment.webm)",
     run_stylize_command);
 

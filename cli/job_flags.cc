@@ -47,6 +47,7 @@ JobParams job_params_from_flags(const Args& args) {
   number("texture-size", "texture_size");
   number("portrait-guide-weight", "portrait_guide_weight");
   if (args.has("no-portrait")) p["portrait"] = false;
+  if (args.has("no-bust")) p["bust"] = false;
   if (const auto f = args.value("content-landmarks")) p["content_landmarks"] = landmarks_file(*f);
   if (const auto f = args.value("style-landmarks")) p["style_landmarks"] = landmarks_file(*f);
   return parse_job_params(p);

@@ -1,8 +1,8 @@
 #pragma once
 // The job-parameter flags that several commands share (stylize, eval): --preset, --seed,
 // --style-weight, --content-weight, --scale, --iterations, --view-size, --texture-size,
-// --content-landmarks, --style-landmarks, --portrait-guide-weight, --no-portrait. A command
-// declares the ones it takes.
+// --content-landmarks, --style-landmarks, --portrait-guide-weight, --no-portrait, --no-bust. A
+// command declares the ones it takes.
 
 #include <string>
 #include <utility>

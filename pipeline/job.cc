@@ -16,6 +16,7 @@
 #include "pipeline/face/face_detector.h"
 #include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/portrait/portrait_bust.h"
 #include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/reenactment/driving_track.h"
 #include "pipeline/reenactment/motion.h"
@@ -273,8 +274,12 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                                      (picture_seconds - pictures_before);
   check_canceled(cancel);
 
-  // The whole portrait. It never fails the job: a skipped one says why in result.json.
-  json portrait_record;
+  // The whole portrait and its bust. Neither fails the job: a skipped one says why in
+  // result.json.
+  json portrait_record, bust_record;
+  const auto skipped = [](const Error& e) {
+    return json{{"skipped", {{"code", error_code_name(e.code())}, {"message", e.what()}}}};
+  };
   if (params.portrait) {
     start = std::chrono::steady_clock::now();
     try {
@@ -300,12 +305,40 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
         }
         scoring_seconds += seconds_since(t0);
       }
+      if (params.bust) {
+        const auto t0 = std::chrono::steady_clock::now();
+        try {
+          const portrait::BustResult bust = portrait::build_bust(content, made, geo);
+          exporter::GlbOptions bust_glb;
+          bust_glb.face_size_m = bust.size_m;
+          bust_glb.name = "portrait3d bust";
+          writer.bytes("portrait.glb", exporter::glb_bytes(bust.mesh, bust.texture, bust_glb));
+          std::vector<ResultView> bust_views;
+          if (extras.write_views) {
+            bust_views =
+                render_result_views(bust.mesh, bust.texture, std::max(256, tex_options.view_size));
+            writer.png("portrait_views.png", contact_sheet(content, style, bust_views));
+          }
+          bust_record = portrait::bust_summary(bust);
+          bust_record["file"] = "portrait.glb";
+          if (extras.write_views) bust_record["views"] = "portrait_views.png";
+        } catch (const Error& e) {
+          if (e.code() == ErrorCode::kCanceled) throw;
+          spdlog::warn("bust skipped: {}", e.what());
+          bust_record = skipped(e);
+        }
+        outcome.stage_seconds["bust"] = seconds_since(t0);
+      }
     } catch (const Error& e) {
       if (e.code() == ErrorCode::kCanceled) throw;
       spdlog::warn("portrait skipped: {}", e.what());
-      portrait_record = {{"skipped", {{"code", error_code_name(e.code())}, {"message", e.what()}}}};
+      portrait_record = skipped(e);
+      if (params.bust)
+        bust_record = skipped(Error(ErrorCode::kInvalidArgument, "bust: no portrait"));
       outcome.stage_seconds["portrait"] = seconds_since(start);
     }
+  } else if (params.bust) {
+    bust_record = skipped(Error(ErrorCode::kInvalidArgument, "bust: needs the portrait"));
   }
 
   // Export: the model, its texture, rendered views and the records.
@@ -364,6 +397,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   };
   if (driving) result["reenactment"] = reenactment_record;
   if (params.portrait) result["portrait"] = portrait_record;
+  if (params.bust) result["bust"] = bust_record;
   json& tex_json = result["texture"] = texture::texture_options_json(tex_options);
   tex_json["feature_net"] = tex.feature_net;
   tex_json["precision"] = tex.precision;

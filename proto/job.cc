@@ -117,6 +117,7 @@ json job_params_form() {
           {"geometry_scale", range_control(defaults.geometry_scale, kGeometryScaleRange)},
           {"portrait", {{"default", defaults.portrait}, {"choices", {true, false}}}},
           {"portrait_guide_weight", range_control(defaults.portrait_guide_weight, kWeightRange)},
+          {"bust", {{"default", defaults.bust}, {"choices", {true, false}}}},
           {"webhook", {{"default", nullptr}, {"format", "uri"}, {"schemes", {"http", "https"}}}},
           {"webhook_events_filter",
            {{"default", defaults.webhook_events_filter}, {"choices", kWebhookEvents}}}};
@@ -164,6 +165,10 @@ JobParams parse_job_params(const json& j) {
     if (!j["portrait"].is_boolean()) bad("portrait", "must be true or false");
     p.portrait = j["portrait"].get<bool>();
   }
+  if (j.contains("bust")) {
+    if (!j["bust"].is_boolean()) bad("bust", "must be true or false");
+    p.bust = j["bust"].get<bool>();
+  }
   if (j.contains("portrait_guide_weight")) {
     p.portrait_guide_weight =
         number_in(j["portrait_guide_weight"], "portrait_guide_weight", kWeightRange);
@@ -201,7 +206,8 @@ json job_params_to_json(const JobParams& p) {
             {"content_weight", p.content_weight},
             {"geometry_scale", p.geometry_scale},
             {"portrait", p.portrait},
-            {"portrait_guide_weight", p.portrait_guide_weight}};
+            {"portrait_guide_weight", p.portrait_guide_weight},
+            {"bust", p.bust}};
   if (p.iterations) j["iterations"] = p.iterations;
   if (p.view_size) j["view_size"] = p.view_size;
   if (p.texture_size) j["texture_size"] = p.texture_size;

@@ -39,6 +39,9 @@ struct JobParams {
   // the picture's face towards the stylized head rendered into it.
   bool portrait = true;
   double portrait_guide_weight = 1.0;
+  // The bust (portrait.glb, portrait_views.png): the portrait's person as one mesh; needs the
+  // portrait.
+  bool bust = true;
   // Where the service POSTs the job resource as it changes ("" = nowhere), and on which events
   // (kWebhookEvents; Replicate's names). Checked by parse_job_params as a URL only; whether
   // its host may be called is the server's decision.

@@ -53,7 +53,8 @@ bool is_artifact_name(const std::string& name) {
   return name == "model.glb" || name == "texture.png" || name == "texture_content.png" ||
          name == "views.png" || name == "result.json" || name == "landmarks.json" ||
          name == "rig.json" || name == "reenactment.webm" || name == "animation.json" ||
-         name == "portrait.png" || is_live_picture_name(name) || std::regex_match(name, kViewName);
+         name == "portrait.png" || name == "portrait.glb" || name == "portrait_views.png" ||
+         is_live_picture_name(name) || std::regex_match(name, kViewName);
 }
 
 std::string artifact_media_type(const std::string& name) {

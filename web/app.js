@@ -589,6 +589,28 @@ function showPortrait(job, record) {
   }
 }
 
+// The bust in its own viewer, or why it was not made.
+async function showBust(job, record, watching) {
+  const figure = $('bust-figure');
+  const href = artifactHref(job, 'portrait.glb');
+  figure.hidden = !record;
+  const viewer = $('bust-viewer');
+  viewer.hidden = !href;
+  if (!record) return;
+  if (!href) {
+    $('bust-caption').textContent = `The bust was not made: ${record.skipped?.message || 'no model'}`;
+    return;
+  }
+  $('bust-caption').textContent = 'The bust: the whole person in 3D, in the same pose as the face';
+  const url = await blobUrl(href);
+  if (current !== watching) {
+    URL.revokeObjectURL(url);
+    return;
+  }
+  current.urls.set('bust', url);
+  viewer.src = url;
+}
+
 async function showResult(job) {
   const watching = current;
   $('result').hidden = false;
@@ -619,6 +641,7 @@ async function showResult(job) {
     return p;
   }));
   showPortrait(job, resultJson?.portrait);
+  showBust(job, resultJson?.bust, watching).catch((e) => { $('job-error').textContent = problemText(e); });
   const views = $('views');
   views.replaceChildren();
   for (const view of resultJson?.views || []) {

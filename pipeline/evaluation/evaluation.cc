@@ -14,6 +14,7 @@
 #include "pipeline/core/timing.h"
 #include "pipeline/evaluation/retrieval.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/portrait/portrait_bust.h"
 #include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/result_views.h"
 #include "pipeline/scoring/descriptors.h"
@@ -47,8 +48,10 @@ constexpr std::array<Method, kMethodCount> kMethods = {
 enum PortraitIndex { kPortraitFlat, kPortrait, kPortraitCount };
 constexpr std::array<Method, kPortraitCount> kPortraitMethods = {
     {{"portrait_strotss_2d", "portrait 2D"}, {"portrait", "portrait"}}};
-// The bar for the shape reaching the picture.
+// The bars: the shape reaching the picture, and the bust's frontal area against the
+// face mask's.
 constexpr double kLandmarkNmeBar = 0.05;
+constexpr double kBustCoverageBar = 1.5;
 
 const char* const kEvaluationNote =
     "top-1: the own reference among it and the 4 references most similar to it; seconds: "
@@ -198,6 +201,14 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
     writer.png(picture, pipeline::contact_sheet(content, style, sheet, 384));
     run.record["portrait_picture"] = picture;
     run.record["portrait"] = portrait::portrait_summary(portraits[kPortrait], *portrait_options);
+    // The bust of the portrait: its measures (a matte that finds nobody is this pair's record).
+    try {
+      run.record["bust"] =
+          portrait::bust_summary(portrait::build_bust(content, portraits[kPortrait], geo));
+    } catch (const Error& e) {
+      if (e.code() == ErrorCode::kAssetMissing) throw;
+      run.record["bust"] = {{"skipped", e.what()}};
+    }
     run.record["photo_style_distance"] =
         -scoring::style_similarity(scoring::image_style(content), *whole_style);
   }
@@ -359,7 +370,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   const Pool whole_style_pool = make_pool(whole_styles, scoring::style_similarity);
   struct PortraitTotals {
     int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0, below_photo = 0, within_2d = 0,
-        nme_n = 0, nme_within = 0;
+        nme_n = 0, nme_within = 0, busts = 0, bust_covers = 0, seam_within = 0;
     double identity_cos = 0, style_distance = 0, nme = 0, seconds = 0;
   };
   std::array<PortraitTotals, kPortraitCount> portrait_totals;
@@ -435,8 +446,15 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
                      seconds[m == kPortrait ? "portrait" : "portrait_2d"].get<double>();
         run.record["methods"][kPortraitMethods[m].key] = record;
       }
-      portrait_totals[kPortrait].within_2d +=
-          style_distance[kPortrait] <= style_distance[kPortraitFlat];
+      PortraitTotals& ours = portrait_totals[kPortrait];
+      ours.within_2d += style_distance[kPortrait] <= style_distance[kPortraitFlat];
+      const json& bust = run.record["bust"];
+      if (bust.contains("coverage_ratio")) {
+        ++ours.busts;
+        ours.bust_covers += bust["coverage_ratio"].get<double>() >= kBustCoverageBar;
+        ours.seam_within +=
+            bust["seam_colour_step"].get<double>() <= bust["nearby_colour_step"].get<double>();
+      }
     }
     pair_records.push_back(run.record);
   }
@@ -475,8 +493,11 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
           {"landmark_nme_within_bar", t.nme_within},
           {"seconds", t.seconds}};
     }
-    portrait_summary[kPortraitMethods[kPortrait].key]["style_within_2d"] =
-        portrait_totals[kPortrait].within_2d;
+    json& ours = portrait_summary[kPortraitMethods[kPortrait].key];
+    ours["style_within_2d"] = portrait_totals[kPortrait].within_2d;
+    ours["busts"] = portrait_totals[kPortrait].busts;
+    ours["bust_coverage_within_bar"] = portrait_totals[kPortrait].bust_covers;
+    ours["bust_seam_within_nearby"] = portrait_totals[kPortrait].seam_within;
   }
   if (!strips.empty()) writer.png("eval.png", stack(strips));
   const int failed = static_cast<int>(
@@ -490,7 +511,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
         {"texture", texture::texture_options_json(tex_options)},
         {"score_size", scoring::kScoreSize},
         {"choices", kChoices},
-        {"landmark_nme_bar", kLandmarkNmeBar}}},
+        {"landmark_nme_bar", kLandmarkNmeBar},
+        {"bust_coverage_bar", kBustCoverageBar}}},
       {"seed", options.params.seed},
       {"feature_net", texture::resolve_feature_net(options.feature_net)},
       {"descriptors", std::string(scoring::kDescriptorNote) + "; " + kEvaluationNote},
@@ -509,7 +531,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
 
 std::string summary_table(const json& report) {
   std::string table;
-  char line[160];
+  char line[256];
   std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %12s %15s %10s\n", "method", "pairs",
                 "identity cos", "identity top-1", "check top-1", "style top-1", "style distance",
                 "seconds");
@@ -544,9 +566,11 @@ std::string summary_table(const json& report) {
     const json& ours = report.at("portrait_summary").at(kPortraitMethods[kPortrait].key);
     std::snprintf(line, sizeof line,
                   "portrait: style below the photo's on %d of %d pairs, no worse than portrait 2D "
-                  "on %d\n",
+                  "on %d; busts %d, covering >= 1.5x the face on %d, seam step <= nearby on %d\n",
                   ours.at("style_below_photo").get<int>(), ours.at("pairs").get<int>(),
-                  ours.at("style_within_2d").get<int>());
+                  ours.at("style_within_2d").get<int>(), ours.at("busts").get<int>(),
+                  ours.at("bust_coverage_within_bar").get<int>(),
+                  ours.at("bust_seam_within_nearby").get<int>());
     table += line;
   }
   std::snprintf(line, sizeof line,

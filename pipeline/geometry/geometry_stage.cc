@@ -219,6 +219,11 @@ render::Vertices canonical_to_photo(const GeometryResult& result,
   return turn(vertices, result.content.turn, false);
 }
 
+render::Vertices photo_to_canonical(const GeometryResult& result,
+                                    const render::Vertices& vertices) {
+  return turn(vertices, result.content.turn, true);
+}
+
 nlohmann::json geometry_summary(const GeometryResult& r) {
   auto found = [](const FaceFound& f) {
     return nlohmann::json{{"landmarks", f.landmarks},

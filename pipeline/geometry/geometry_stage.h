@@ -101,8 +101,9 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
                             const StepProgressFn& progress = {},
                             const std::atomic<bool>* cancel = nullptr);
 
-// Vertices of the canonical frame in the photo's frame (content.pose turned back).
+// Vertices of the canonical frame in the photo's frame (content.pose turned back), and back.
 render::Vertices canonical_to_photo(const GeometryResult& result, const render::Vertices& vertices);
+render::Vertices photo_to_canonical(const GeometryResult& result, const render::Vertices& vertices);
 
 // GeometryResult's numbers (not its images or meshes) as JSON: landmarks, head poses,
 // detectors, translation, residual, depth ratio, texture fractions, mesh size and timings.

@@ -193,7 +193,6 @@ PortraitResult run_portrait(const cv::Mat& photo, const cv::Mat& style,
     blended.convertTo(r.start, CV_8UC3);
     r.render_seconds += seconds_since(start);
     r.warp.image.release();
-    r.warp.map.release();
   }
 
   r.style = texture::stylize_image(r.start, style, options.geometry ? r.start : cv::Mat(),

@@ -43,7 +43,7 @@ struct PortraitResult {
   double scale = 1;              // portrait pixels per photo pixel
   render::Mesh face_mesh;        // the face in the portrait's pixels (the stylized mesh)
   Landmarks68 target_landmarks;  // the translated landmarks in the portrait's pixels
-  PhotoWarp warp;                // its image and map are released; the figures stay
+  PhotoWarp warp;  // its image is released; its map (the bust carries the matte by it) stays
   texture::ImageStyleResult style;
   double warp_seconds = 0, render_seconds = 0;
 };

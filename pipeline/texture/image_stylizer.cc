@@ -73,7 +73,7 @@ ImageStyleResult stylize_image(const cv::Mat& content, const cv::Mat& style, con
   result.feature_net = resolve_feature_net(options.feature_net);
   const std::shared_ptr<const FeatureNet> net = shared_feature_net(result.feature_net);
 
-  OptimizerSettings s;
+  OptimizerSettings s = optimizer_settings(options);
   // The picture on a square canvas (the optimiser's pyramid is square), its side a multiple of
   // the coarsest level's stride, mirrored around it by a margin that the view sees too: the
   // optimisation painted bands along the picture's edges when they were the view's edges.
@@ -114,15 +114,6 @@ ImageStyleResult stylize_image(const cv::Mat& content, const cv::Mat& style, con
   reference.image = bgr_to_tensor(style_view);
   reference.mask = torch::ones({style_view.rows, style_view.cols}, torch::kBool);
 
-  s.iterations = options.iterations;
-  s.learning_rate = options.learning_rate;
-  s.samples = options.samples;
-  s.style_samples = options.style_samples;
-  s.resample_every = options.resample_every;
-  s.content_weight = kContentScale * options.content_weight;
-  s.style_weight = kStyleScale * options.style_weight;
-  s.precision = resolve_precision(options.precision);
-  s.seed = options.seed;
   result.precision = precision_name(s.precision);
   // Detail finer than the view resolves is the content's own (as in the texture stage).
   result.detail_levels = std::clamp(

@@ -72,6 +72,24 @@ struct OptimizerSettings {
   uint64_t seed = 0;
 };
 
+// The settings a stage's user options give (TextureStageOptions and ImageStyleOptions name
+// these fields alike): counts, rate and seed as they are, the weights at the loss's scale,
+// the precision resolved (resolve_precision).
+template <typename Options>
+OptimizerSettings optimizer_settings(const Options& o) {
+  OptimizerSettings s;
+  s.iterations = o.iterations;
+  s.learning_rate = o.learning_rate;
+  s.samples = o.samples;
+  s.style_samples = o.style_samples;
+  s.resample_every = o.resample_every;
+  s.content_weight = kContentScale * o.content_weight;
+  s.style_weight = kStyleScale * o.style_weight;
+  s.precision = resolve_precision(o.precision);
+  s.seed = o.seed;
+  return s;
+}
+
 // Style reference: image [1, 3, H, W] RGB in [0, 1] and the [H, W] bool mask of its face.
 struct StyleReference {
   torch::Tensor image;

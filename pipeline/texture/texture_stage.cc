@@ -234,17 +234,8 @@ TextureStageResult run_texture_stage(const render::Mesh& mesh, const cv::Mat& co
   if (content.rows != t || content.cols != t) {
     cv::resize(content_texture, content, cv::Size(t, t), 0, 0, cv::INTER_AREA);
   }
-  OptimizerSettings s;
-  s.iterations = options.iterations;
-  s.learning_rate = options.learning_rate;
-  s.samples = options.samples;
-  s.style_samples = options.style_samples;
-  s.resample_every = options.resample_every;
-  s.content_weight = kContentScale * options.content_weight;
-  s.style_weight = kStyleScale * options.style_weight;
-  s.precision = resolve_precision(options.precision);
+  OptimizerSettings s = optimizer_settings(options);
   result.precision = precision_name(s.precision);
-  s.seed = options.seed;
   std::shared_ptr<const FeatureNet> faceres;
   if (options.identity_weight > 0 && options.content_weight > 0 && !identity_views.empty()) {
     faceres = identity_network();

@@ -206,12 +206,13 @@ async function cases(page, server, consoleErrors, foreign) {
     assert.ok(await page.isChecked('#portrait'), 'the whole picture is asked for by default');
     await page.waitForSelector('#portrait-image[src^="blob:"]');
     assert.match(await page.locator('#portrait-caption').textContent(), /style distance [0-9.]+, the photo's [0-9.]+/);
+    await page.waitForSelector('#bust-viewer[src^="blob:"]');
     await page.locator('#viewer').scrollIntoViewIfNeeded();
     await page.waitForTimeout(500);  // the viewer's first frames
     await shot(page, 'result');
     await page.click('#reset-view');
     const hrefs = await page.locator('#downloads a').evaluateAll((links) => links.map((a) => a.href));
-    for (const name of ['model.glb', 'result.json', 'views.png', 'portrait.png', 'preview.png', 'landmarks_content.png']) {
+    for (const name of ['model.glb', 'result.json', 'views.png', 'portrait.png', 'portrait.glb', 'preview.png', 'landmarks_content.png']) {
       assert.ok(hrefs.some((h) => h.endsWith(`/artifacts/${name}`)), `a download of ${name}`);
     }
     for (const href of hrefs) {

@@ -181,9 +181,9 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   const auto validated = p3d::testing::run_process(
       "node " + std::string(P3D_SOURCE_DIR) + "/tests/node/gltf_validate.mjs " + model.string());
   EXPECT_EQ(validated.status, 0) << validated.output;
-  for (const std::string name :
-       {"texture.png", "texture_content.png", "views.png", "portrait.png", "result.json",
-        "landmarks.json", "preview.png", "landmarks_content.png", "landmarks_style.png"}) {
+  for (const std::string name : {"texture.png", "texture_content.png", "views.png", "portrait.png",
+                                 "portrait_views.png", "result.json", "landmarks.json",
+                                 "preview.png", "landmarks_content.png", "landmarks_style.png"}) {
     auto a = again.Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str());
     EXPECT_EQ(a->status, 200) << name;
   }
@@ -198,6 +198,17 @@ TEST(ServerEndToEndTest, RealJobSurvivesKill9AndYieldsAValidModel) {
   EXPECT_TRUE(result["portrait"]["scores"].contains("identity_cosine"))
       << result["portrait"].dump();
   EXPECT_TRUE(result["stage_seconds"].contains("portrait"));
+  // And its bust, a valid model too.
+  EXPECT_EQ(result["bust"]["file"], "portrait.glb") << result["bust"].dump();
+  EXPECT_GT(result["bust"]["coverage_ratio"].get<double>(), 1.5) << result["bust"].dump();
+  auto bust = again.Get(("/v1/jobs/" + id + "/artifacts/portrait.glb").c_str());
+  ASSERT_EQ(bust->status, 200);
+  const fs::path bust_file = dir.path() / "portrait.glb";
+  std::ofstream(bust_file, std::ios::binary) << bust->body;
+  const auto bust_valid =
+      p3d::testing::run_process("node " + std::string(P3D_SOURCE_DIR) +
+                                "/tests/node/gltf_validate.mjs " + bust_file.string());
+  EXPECT_EQ(bust_valid.status, 0) << bust_valid.output;
   // Every log line is a JSON object (libpng's own warnings about astronaut.png's ICC profile
   // too); the job's lines carry its id.
   int with_id = 0;

@@ -4,6 +4,8 @@
 
 #include "pipeline/portrait/portrait_stage.h"
 
+#include "pipeline/portrait/portrait_bust.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -127,6 +129,67 @@ TEST(PortraitStage, AFixedSeedGivesTheSamePicture) {
   const PortraitResult b =
       run_portrait(in.photo, in.style, in.geo, in.geo.texture, tiny_options(), {}, nullptr);
   EXPECT_EQ(cv::norm(a.image, b.image, cv::NORM_INF), 0.0);
+}
+
+TEST(PortraitBust, APersonWithHairAndShouldersInOneMeshInTheCanonicalPose) {
+  SKIP_WITHOUT_PHOTOS();
+  const Inputs& in = inputs();
+  const PortraitResult portrait =
+      run_portrait(in.photo, in.style, in.geo, in.geo.texture, tiny_options(), {}, nullptr);
+  const BustResult bust = build_bust(in.photo, portrait, in.geo);
+  ASSERT_NO_THROW(render::validate_mesh(bust.mesh));
+  EXPECT_GT(bust.mesh.faces.rows(), 1000);
+  EXPECT_EQ(bust.matte.size(), portrait.image.size());
+  // Grace Hopper's cap, hair and shoulders: far more than the face mask.
+  EXPECT_GT(bust.coverage_ratio, 1.5) << bust.coverage_ratio;
+  EXPECT_GT(bust.person_fraction, 0.3);
+  EXPECT_LT(bust.person_fraction, 0.95);
+  // The seam is no harder an edge than the picture's own nearby.
+  EXPECT_GT(bust.nearby_step, 0.0);
+  EXPECT_LE(bust.seam_step, 1.5 * bust.nearby_step) << bust.seam_step << " " << bust.nearby_step;
+  // The face part of the bust is where the face model is: the canonical frame, not the photo's.
+  Eigen::Vector3d bust_face = Eigen::Vector3d::Zero(),
+                  model_face = in.geo.mesh.vertices.colwise().mean();
+  int n = 0;
+  for (Eigen::Index v = 0; v < bust.mesh.vertices.rows(); ++v) {
+    const double x = bust.mesh.uv(v, 0) * portrait.image.cols,
+                 y = bust.mesh.uv(v, 1) * portrait.image.rows;
+    if (portrait.face_mask.at<float>(static_cast<int>(y), static_cast<int>(x)) > 0.99f) {
+      bust_face += bust.mesh.vertices.row(v).transpose();
+      ++n;
+    }
+  }
+  ASSERT_GT(n, 10);
+  bust_face /= n;
+  const double face_width =
+      in.geo.mesh.vertices.col(0).maxCoeff() - in.geo.mesh.vertices.col(0).minCoeff();
+  EXPECT_LT(std::hypot(bust_face.x() - model_face.x(), bust_face.y() - model_face.y()),
+            0.1 * face_width);
+  EXPECT_GT(bust.size_m, 0.2);
+}
+
+TEST(PortraitBust, NoBustWithoutAWarpOrWithoutAPerson) {
+  SKIP_WITHOUT_PHOTOS();
+  const Inputs& in = inputs();
+  PortraitOptions flat = tiny_options();
+  flat.geometry = false;
+  const PortraitResult plain =
+      run_portrait(in.photo, in.style, in.geo, in.geo.texture, flat, {}, nullptr);
+  EXPECT_THROW(build_bust(in.photo, plain, in.geo), Error);
+  // A blank wall: the matte finds nobody.
+  PortraitResult wall;
+  wall.image = cv::Mat(128, 96, CV_8UC3, cv::Scalar(200, 200, 200));
+  wall.face_mask = cv::Mat::zeros(wall.image.size(), CV_32F);
+  wall.warp.map.create(wall.image.size(), CV_32FC2);
+  for (int y = 0; y < 128; ++y)
+    for (int x = 0; x < 96; ++x) wall.warp.map.at<cv::Vec2f>(y, x) = {float(x), float(y)};
+  try {
+    build_bust(wall.image, wall, in.geo);
+    ADD_FAILURE() << "a bust of a blank wall";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("no person"), std::string::npos) << e.what();
+  }
 }
 
 TEST(PortraitStage, JobOptionsFollowThePresetAndTheJobsCounts) {
