@@ -22,6 +22,9 @@ using Clock = std::chrono::steady_clock;
 
 // The face model's size in model.glb (exporter::GlbOptions::face_size_m).
 constexpr double kFaceSizeM = 0.2;
+// How far (a share of the face's width) the face's depth difference to the inflated profile
+// is spread into the rest.
+constexpr double kShiftSpread = 0.08;
 
 void require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, message);
@@ -109,20 +112,41 @@ BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
     const double d = distance.at<float>(y, x);
     return -options.inflation * std::sqrt(std::max(0.0, d * (2 * radius - d)));
   };
-  std::vector<double> offsets;
+  // The rest is shifted to meet the face along its whole outline, not by one offset: the
+  // face's depth along its rim varies (forehead, cheeks, jaw) where the inflated profile is
+  // smooth, and one median offset left steps of up to 28 px between vertices 4 px apart
+  // (Grace Hopper x Picasso). The shift is the rim band's depth difference, spread outwards by
+  // a normalised Gaussian; far from the face it tends to the band's median.
+  const double face_width =
+      portrait.face_mesh.vertices.col(0).maxCoeff() - portrait.face_mesh.vertices.col(0).minCoeff();
+  cv::Mat difference = cv::Mat::zeros(picture.size(), CV_32F);
+  cv::Mat band = cv::Mat::zeros(picture.size(), CV_32F);
+  std::vector<double> differences;
   for (int y = 0; y < height; ++y) {
     for (int x = 0; x < width; ++x) {
       const float a = portrait.face_mask.at<float>(y, x), z = face.depth.at<float>(y, x);
-      if (a > 0.05f && a < 0.95f && std::isfinite(z)) offsets.push_back(z - inflated(x, y));
+      if (face.coverage.at<float>(y, x) > 0.5f && a < 0.95f && std::isfinite(z)) {
+        difference.at<float>(y, x) = static_cast<float>(z - inflated(x, y));
+        band.at<float>(y, x) = 1;
+        differences.push_back(difference.at<float>(y, x));
+      }
     }
   }
-  double offset = 0;
-  if (!offsets.empty()) {
-    std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
-    offset = offsets[offsets.size() / 2];
+  double median = 0;
+  if (!differences.empty()) {
+    std::nth_element(differences.begin(), differences.begin() + differences.size() / 2,
+                     differences.end());
+    median = differences[differences.size() / 2];
   }
+  const double sigma = std::max(1.0, kShiftSpread * face_width);
+  cv::Mat spread_difference, spread_band;
+  cv::GaussianBlur(difference, spread_difference, cv::Size(), sigma);
+  cv::GaussianBlur(band, spread_band, cv::Size(), sigma);
   const auto depth = [&](int x, int y) {
-    const double rest = inflated(x, y) + offset;
+    constexpr double kPrior = 1e-3;  // weight of the median where the band's spread is thin
+    const double shift = (spread_difference.at<float>(y, x) + kPrior * median) /
+                         (spread_band.at<float>(y, x) + kPrior);
+    const double rest = inflated(x, y) + shift;
     const float z = face.depth.at<float>(y, x);
     const double a = std::isfinite(z) ? portrait.face_mask.at<float>(y, x) : 0.0;
     return a * (std::isfinite(z) ? z : 0.0) + (1 - a) * rest;
@@ -204,15 +228,20 @@ BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
     bust.seam_step = cv::mean(steps, seam)[0];
     bust.nearby_step = cv::mean(steps, nearby)[0];
   }
+  // Depth steps between neighbouring vertices: on the seam, and inside the face for scale (the
+  // face's own sides turn away from the view and are steep too).
   for (int j = 0; j + 1 < gh; ++j) {
     for (int i = 0; i + 1 < gw; ++i) {
       const int x = std::min(i * step, width - 1), y = std::min(j * step, height - 1);
       const float a = portrait.face_mask.at<float>(y, x);
-      if (at(i, j) < 0 || !(a > 0.05f && a < 0.95f)) continue;
+      if (at(i, j) < 0) continue;
+      double& largest = a > 0.05f && a < 0.95f ? bust.seam_depth_step
+                        : a >= 0.95f           ? bust.face_depth_step
+                                               : bust.rest_depth_step;
       for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
         if (at(i + di, j + dj) < 0) continue;
-        bust.seam_depth_step = std::max(
-            bust.seam_depth_step, std::abs(points[at(i, j)].z() - points[at(i + di, j + dj)].z()));
+        largest =
+            std::max(largest, std::abs(points[at(i, j)].z() - points[at(i + di, j + dj)].z()));
       }
     }
   }
@@ -234,6 +263,8 @@ nlohmann::json bust_summary(const BustResult& b) {
           {"seam_colour_step", b.seam_step},
           {"nearby_colour_step", b.nearby_step},
           {"seam_depth_step_px", b.seam_depth_step},
+          {"face_depth_step_px", b.face_depth_step},
+          {"rest_depth_step_px", b.rest_depth_step},
           {"size_m", b.size_m},
           {"seconds", {{"matte", b.matte_seconds}, {"mesh", b.mesh_seconds}}}};
 }

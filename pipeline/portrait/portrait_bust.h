@@ -32,7 +32,9 @@ struct BustResult {
   // Colour step across the face/rest seam (mean gradient magnitude of the texture on it) and
   // the texture's own nearby (a band either side), in 8-bit levels per pixel.
   double seam_step = 0, nearby_step = 0;
-  double seam_depth_step = 0;  // largest depth jump between neighbouring vertices on the seam
+  // Largest depth jump between neighbouring vertices (grid_step apart, portrait pixels) on the
+  // seam, inside the face, and in the rest.
+  double seam_depth_step = 0, face_depth_step = 0, rest_depth_step = 0;
   double matte_seconds = 0, mesh_seconds = 0;
   double size_m = 0;  // the bust's larger side in model.glb's scale (the face 0.2 m)
 };

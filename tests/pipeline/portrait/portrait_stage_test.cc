@@ -147,6 +147,9 @@ TEST(PortraitBust, APersonWithHairAndShouldersInOneMeshInTheCanonicalPose) {
   // The seam is no harder an edge than the picture's own nearby.
   EXPECT_GT(bust.nearby_step, 0.0);
   EXPECT_LE(bust.seam_step, 1.5 * bust.nearby_step) << bust.seam_step << " " << bust.nearby_step;
+  // Nor a steeper one than the surfaces on either side.
+  EXPECT_LE(bust.seam_depth_step, std::max(bust.face_depth_step, bust.rest_depth_step))
+      << bust.seam_depth_step << " " << bust.face_depth_step << " " << bust.rest_depth_step;
   // The face part of the bust is where the face model is: the canonical frame, not the photo's.
   Eigen::Vector3d bust_face = Eigen::Vector3d::Zero(),
                   model_face = in.geo.mesh.vertices.colwise().mean();
