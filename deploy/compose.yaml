@@ -113,7 +113,7 @@ services:
       replicas: 2
       resources:
         reservations:
-          memory: 768M
+          memory: 1G
         limits:
           cpus: "2"
           memory: 2G

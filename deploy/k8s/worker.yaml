@@ -90,7 +90,7 @@ spec:
           resources:
             requests:
               cpu: "2"
-              memory: 768Mi
+              memory: 1Gi
             limits:
               cpu: "2"
               memory: 2Gi

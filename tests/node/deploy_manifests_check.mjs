@@ -1499,8 +1499,8 @@ function selfCheck(model) {
     ],
     [
       "README with a larger default-preset peak",
-      /is under 1 job\(s\) at the default preset's peak \(900 MiB/,
-      (m) => (m.readme = m.readme.replace(/^(\|\s*`default`\s*\|.*\|\s*)[\d.]+ MiB(\s*\|)$/m, "$1900 MiB$2")),
+      /is under 1 job\(s\) at the default preset's peak \(1100 MiB/,
+      (m) => (m.readme = m.readme.replace(/^(\|\s*`default`\s*\|.*\|\s*)[\d.]+ MiB(\s*\|)$/m, "$11100 MiB$2")),
     ],
   ];
   // Where the table gives each setting its commands, a setting of the other command is refused.
