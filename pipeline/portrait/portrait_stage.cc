@@ -29,9 +29,9 @@ void require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, message);
 }
 
-// Vertices of the mesh's outer rim: its longest boundary loop (edges only one face has). The
-// other loops are the eyes' and the mouth's openings, whose lids and lips lie close together and
-// move apart: as control points they folded the warp (Vermeer pair: strength 0.1).
+// Vertices of the mesh's outer rim: its longest boundary loop (edges only one face has). The face
+// mesh has no other loop today; one around an eye or the mouth opening would put lids or lips,
+// close together and moving apart, among the control points and fold the warp.
 std::vector<int> rim_vertices(const render::Faces& faces, Eigen::Index vertex_count) {
   std::map<std::pair<int, int>, int> edges;
   for (Eigen::Index f = 0; f < faces.rows(); ++f) {
