@@ -80,7 +80,8 @@ const std::set<std::string> kKnownParams = {"preset",
                                             "webhook",
                                             "webhook_events_filter",
                                             "portrait",
-                                            "portrait_guide_weight"};
+                                            "portrait_guide_weight",
+                                            "bust"};
 
 const char* const kPresets[] = {"fast", "default", "high"};
 

@@ -28,8 +28,14 @@ TEST(JobParamsTest, NormalFormIsAFixedPoint) {
                        {"style_weight", 2.5},
                        {"texture_size", 256},
                        {"content_landmarks", landmarks},
-                       {"style_box", {1, 2, 30, 40}}};
+                       {"style_box", {1, 2, 30, 40}},
+                       {"portrait_guide_weight", 2.5},
+                       {"bust", false}};
   const json normal = job_params_to_json(parse_job_params(params));
+  // The whole-portrait switches are always in the normal form, the portrait on by default.
+  EXPECT_EQ(normal["portrait"], true);
+  EXPECT_EQ(normal["portrait_guide_weight"], 2.5);
+  EXPECT_EQ(normal["bust"], false);
   EXPECT_EQ(normal["preset"], "fast");
   EXPECT_EQ(normal["seed"], 7);
   EXPECT_EQ(normal["content_landmarks"], landmarks);
@@ -45,6 +51,10 @@ TEST(JobParamsTest, RefusalsNameTheField) {
   EXPECT_EQ(refusal({{"style_landmarks", {{1, 2}}}}),
             "style_landmarks: must be an array of 68 [x, y] points");
   EXPECT_EQ(refusal({{"colour", 1}}), "colour: unknown parameter");
+  EXPECT_EQ(refusal({{"portrait", 1}}), "portrait: must be true or false");
+  EXPECT_EQ(refusal({{"bust", "yes"}}), "bust: must be true or false");
+  EXPECT_EQ(refusal({{"portrait_guide_weight", 11}}),
+            "portrait_guide_weight: must be in [0.0, 10.0]");
   EXPECT_EQ(refusal(json::array()), "params: must be a JSON object");
 }
 
