@@ -144,7 +144,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   // The whole portrait, and the plain whole-image STROTSS of the photo to compare it with.
   std::array<portrait::PortraitResult, kPortraitCount> portraits;
   if (portrait_options) {
-    stage("portrait (2D STROTSS)");
+    stage("portrait (plain whole-image baseline)");
     start = Clock::now();
     portrait::PortraitOptions flat = *portrait_options;
     flat.geometry = false;
