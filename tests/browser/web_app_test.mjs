@@ -206,7 +206,9 @@ async function cases(page, server, consoleErrors, foreign) {
     assert.ok(await page.isChecked('#portrait'), 'the whole picture is asked for by default');
     await page.waitForSelector('#portrait-image[src^="blob:"]');
     assert.match(await page.locator('#portrait-caption').textContent(), /style distance [0-9.]+, the photo's [0-9.]+/);
-    await page.waitForSelector('#bust-viewer[src^="blob:"]');
+    // model-viewer keeps src as a property (no attribute), so the bust is waited for by it.
+    await page.waitForFunction(() => document.getElementById('bust-viewer').src?.startsWith('blob:'));
+    assert.ok(await page.isVisible('#bust-viewer'), 'the bust viewer is shown');
     await page.locator('#viewer').scrollIntoViewIfNeeded();
     await page.waitForTimeout(500);  // the viewer's first frames
     await shot(page, 'result');
