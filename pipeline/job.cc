@@ -143,6 +143,37 @@ json animate(const reenactment::Rig& rig, const cv::Mat& animated_texture, const
   return record;
 }
 
+json skipped(const Error& e) {
+  return {{"skipped", {{"code", error_code_name(e.code())}, {"message", e.what()}}}};
+}
+
+// The bust of a made portrait: portrait.glb and, with views, portrait_views.png. A bust that
+// cannot be made is recorded as skipped; only a cancel goes on up.
+json make_bust(const portrait::PortraitResult& made, const geometry::GeometryResult& geo,
+               const cv::Mat& content, const cv::Mat& style, bool write_views, int view_size,
+               ArtifactWriter& writer) {
+  try {
+    const portrait::BustResult bust = portrait::build_bust(made, geo);
+    exporter::GlbOptions glb;
+    glb.face_size_m = bust.size_m;
+    glb.name = "portrait3d bust";
+    writer.bytes("portrait.glb", exporter::glb_bytes(bust.mesh, bust.texture, glb));
+    json record = portrait::bust_summary(bust);
+    record["file"] = "portrait.glb";
+    if (write_views) {
+      writer.png(
+          "portrait_views.png",
+          contact_sheet(content, style, render_result_views(bust.mesh, bust.texture, view_size)));
+      record["views"] = "portrait_views.png";
+    }
+    return record;
+  } catch (const Error& e) {
+    if (e.code() == ErrorCode::kCanceled) throw;
+    spdlog::warn("bust skipped: {}", e.what());
+    return skipped(e);
+  }
+}
+
 json scoring_error(const Error& e) {
   spdlog::warn("scoring failed: {}", e.what());
   return {{"code", error_code_name(e.code())}, {"message", e.what()}};
@@ -277,9 +308,6 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   // The whole portrait and its bust. Neither fails the job: a skipped one says why in
   // result.json.
   json portrait_record, bust_record;
-  const auto skipped = [](const Error& e) {
-    return json{{"skipped", {{"code", error_code_name(e.code())}, {"message", e.what()}}}};
-  };
   if (params.portrait) {
     start = std::chrono::steady_clock::now();
     try {
@@ -307,26 +335,8 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       }
       if (params.bust) {
         const auto t0 = std::chrono::steady_clock::now();
-        try {
-          const portrait::BustResult bust = portrait::build_bust(content, made, geo);
-          exporter::GlbOptions bust_glb;
-          bust_glb.face_size_m = bust.size_m;
-          bust_glb.name = "portrait3d bust";
-          writer.bytes("portrait.glb", exporter::glb_bytes(bust.mesh, bust.texture, bust_glb));
-          std::vector<ResultView> bust_views;
-          if (extras.write_views) {
-            bust_views =
-                render_result_views(bust.mesh, bust.texture, std::max(256, tex_options.view_size));
-            writer.png("portrait_views.png", contact_sheet(content, style, bust_views));
-          }
-          bust_record = portrait::bust_summary(bust);
-          bust_record["file"] = "portrait.glb";
-          if (extras.write_views) bust_record["views"] = "portrait_views.png";
-        } catch (const Error& e) {
-          if (e.code() == ErrorCode::kCanceled) throw;
-          spdlog::warn("bust skipped: {}", e.what());
-          bust_record = skipped(e);
-        }
+        bust_record = make_bust(made, geo, content, style, extras.write_views,
+                                std::max(256, tex_options.view_size), writer);
         outcome.stage_seconds["bust"] = seconds_since(t0);
       }
     } catch (const Error& e) {

@@ -203,8 +203,7 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
     run.record["portrait"] = portrait::portrait_summary(portraits[kPortrait], *portrait_options);
     // The bust of the portrait: its measures (a matte that finds nobody is this pair's record).
     try {
-      run.record["bust"] =
-          portrait::bust_summary(portrait::build_bust(content, portraits[kPortrait], geo));
+      run.record["bust"] = portrait::bust_summary(portrait::build_bust(portraits[kPortrait], geo));
     } catch (const Error& e) {
       if (e.code() == ErrorCode::kAssetMissing) throw;
       run.record["bust"] = {{"skipped", e.what()}};

@@ -76,8 +76,8 @@ double coverage_sum(const render::Mesh& mesh, const render::Camera& camera) {
 
 }  // namespace
 
-BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
-                      const geometry::GeometryResult& geo, const BustOptions& options) {
+BustResult build_bust(const PortraitResult& portrait, const geometry::GeometryResult& geo,
+                      const BustOptions& options) {
   require(!portrait.warp.map.empty(), "bust: the portrait has no warp (the baseline has no bust)");
   require(options.grid_step >= 1 && options.inflation > 0, "bust: bad options");
   const cv::Mat& picture = portrait.image;
@@ -87,9 +87,7 @@ BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
 
   // The matte of the photo at the portrait's scale, carried through the portrait's warp.
   auto start = Clock::now();
-  cv::Mat small;
-  cv::resize(photo, small, picture.size(), 0, 0, cv::INTER_AREA);
-  cv::remap(matting::person_matte(small), bust.matte, portrait.warp.map, cv::noArray(),
+  cv::remap(matting::person_matte(portrait.photo), bust.matte, portrait.warp.map, cv::noArray(),
             cv::INTER_LINEAR, cv::BORDER_REPLICATE);
   bust.matte_seconds = seconds_since(start);
 
@@ -102,8 +100,7 @@ BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
 
   // Depth: the face mesh's own where the face is; elsewhere the silhouette inflated, a round
   // profile over the distance to the outline, shifted to meet the face across its outline.
-  const render::RenderBuffers face =
-      render::render(portrait.face_mesh, render::photo_camera(width, height));
+  const cv::Mat& face_depth = portrait.face_depth;
   cv::Mat distance;
   cv::distanceTransform(region, distance, cv::DIST_L2, 5);
   double radius = 0;
@@ -124,8 +121,8 @@ BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
   std::vector<double> differences;
   for (int y = 0; y < height; ++y) {
     for (int x = 0; x < width; ++x) {
-      const float a = portrait.face_mask.at<float>(y, x), z = face.depth.at<float>(y, x);
-      if (face.coverage.at<float>(y, x) > 0.5f && a < 0.95f && std::isfinite(z)) {
+      const float a = portrait.face_mask.at<float>(y, x), z = face_depth.at<float>(y, x);
+      if (portrait.face_coverage.at<float>(y, x) > 0.5f && a < 0.95f && std::isfinite(z)) {
         difference.at<float>(y, x) = static_cast<float>(z - inflated(x, y));
         band.at<float>(y, x) = 1;
         differences.push_back(difference.at<float>(y, x));
@@ -147,7 +144,7 @@ BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
     const double shift = (spread_difference.at<float>(y, x) + kPrior * median) /
                          (spread_band.at<float>(y, x) + kPrior);
     const double rest = inflated(x, y) + shift;
-    const float z = face.depth.at<float>(y, x);
+    const float z = face_depth.at<float>(y, x);
     const double a = std::isfinite(z) ? portrait.face_mask.at<float>(y, x) : 0.0;
     return a * (std::isfinite(z) ? z : 0.0) + (1 - a) * rest;
   };

@@ -41,8 +41,8 @@ struct BustResult {
 
 // Throws p3d::Error: kInvalidArgument when the portrait has no warp map (the baseline) or the
 // matte finds no person of min_person, kAssetMissing without the matte model.
-BustResult build_bust(const cv::Mat& photo, const PortraitResult& portrait,
-                      const geometry::GeometryResult& geo, const BustOptions& options = {});
+BustResult build_bust(const PortraitResult& portrait, const geometry::GeometryResult& geo,
+                      const BustOptions& options = {});
 
 // The record of result.json: sizes, measures and seconds.
 nlohmann::json bust_summary(const BustResult& bust);

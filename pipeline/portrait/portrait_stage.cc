@@ -138,6 +138,7 @@ PortraitResult run_portrait(const cv::Mat& photo, const cv::Mat& style,
   for (const auto& p : geo.translated)
     r.target_landmarks.push_back({p[0] * r.scale, p[1] * r.scale});
   const render::Mesh photo_mesh = scaled(geo.content_mesh, r.scale);
+  r.photo = small;
 
   if (!options.geometry) {
     r.face_mesh = photo_mesh;
@@ -166,6 +167,8 @@ PortraitResult run_portrait(const cv::Mat& photo, const cv::Mat& style,
     };
     cv::GaussianBlur(eroded(feather), r.face_mask, cv::Size(), 0.5 * feather);
     const cv::Mat hidden = eroded(2 * feather) > 0.999f;
+    r.face_depth = buffers.depth;
+    r.face_coverage = buffers.coverage;
     r.render_seconds = seconds_since(start);
 
     // The warp's control points are the mesh's rim, where the render meets the warped photo and

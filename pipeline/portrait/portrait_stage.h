@@ -39,7 +39,10 @@ struct PortraitResult {
   cv::Mat image;  // CV_8UC3 BGR: the portrait (portrait.png)
   // The optimisation's start and guide: the warped photo with the stylized head drawn in.
   cv::Mat start;
-  cv::Mat face_mask;             // CV_32F in [0, 1]: where the guide counts
+  cv::Mat face_mask;  // CV_32F in [0, 1]: where the guide counts
+  cv::Mat photo;      // the photo at the portrait's size, before the warp
+  // The drawn head's depth (CV_32F, +inf off the head) and coverage (CV_32F): the bust's face.
+  cv::Mat face_depth, face_coverage;
   double scale = 1;              // portrait pixels per photo pixel
   render::Mesh face_mesh;        // the face in the portrait's pixels (the stylized mesh)
   Landmarks68 target_landmarks;  // the translated landmarks in the portrait's pixels

@@ -136,7 +136,7 @@ TEST(PortraitBust, APersonWithHairAndShouldersInOneMeshInTheCanonicalPose) {
   const Inputs& in = inputs();
   const PortraitResult portrait =
       run_portrait(in.photo, in.style, in.geo, in.geo.texture, tiny_options(), {}, nullptr);
-  const BustResult bust = build_bust(in.photo, portrait, in.geo);
+  const BustResult bust = build_bust(portrait, in.geo);
   ASSERT_NO_THROW(render::validate_mesh(bust.mesh));
   EXPECT_GT(bust.mesh.faces.rows(), 1000);
   EXPECT_EQ(bust.matte.size(), portrait.image.size());
@@ -178,16 +178,17 @@ TEST(PortraitBust, NoBustWithoutAWarpOrWithoutAPerson) {
   flat.geometry = false;
   const PortraitResult plain =
       run_portrait(in.photo, in.style, in.geo, in.geo.texture, flat, {}, nullptr);
-  EXPECT_THROW(build_bust(in.photo, plain, in.geo), Error);
+  EXPECT_THROW(build_bust(plain, in.geo), Error);
   // A blank wall: the matte finds nobody.
   PortraitResult wall;
   wall.image = cv::Mat(128, 96, CV_8UC3, cv::Scalar(200, 200, 200));
+  wall.photo = wall.image;
   wall.face_mask = cv::Mat::zeros(wall.image.size(), CV_32F);
   wall.warp.map.create(wall.image.size(), CV_32FC2);
   for (int y = 0; y < 128; ++y)
     for (int x = 0; x < 96; ++x) wall.warp.map.at<cv::Vec2f>(y, x) = {float(x), float(y)};
   try {
-    build_bust(wall.image, wall, in.geo);
+    build_bust(wall, in.geo);
     ADD_FAILURE() << "a bust of a blank wall";
   } catch (const Error& e) {
     EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
