@@ -18,7 +18,9 @@
 #       SUBMIT_EVERY          seconds between paced submissions (default 3)
 #       JOB_PARAMS            params of the good jobs
 #                             (default {"preset":"fast","iterations":4,"view_size":64,"texture_size":128})
-#       RSS_GROWTH_MIB        allowed growth of the resident-memory peak after minute 1 (default 32)
+#       WARMUP_MIN            the warm-up: memory must be flat after this minute (default a third
+#                             of the run, at least 1)
+#       RSS_GROWTH_MIB        allowed growth of the resident-memory peak after the warm-up (default 32)
 #       FD_SLACK              allowed descriptors over the baseline once idle (default 2)
 #       FD_TRAFFIC_SLACK      allowed descriptors of the last minute over minute 1 (default 10)
 #       DISK_SLACK_KIB        allowed data folder (without jobs.db*) over the baseline (default 64)
@@ -45,13 +47,14 @@ retention_s=${RETENTION_S:-120}
 queue_size=${QUEUE_SIZE:-4}
 submit_every=${SUBMIT_EVERY:-3}
 job_params=${JOB_PARAMS:-'{"preset":"fast","iterations":4,"view_size":64,"texture_size":128}'}
+warmup_min=${WARMUP_MIN:-$(( minutes / 3 > 1 ? minutes / 3 : 1 ))}
 rss_growth_mib=${RSS_GROWTH_MIB:-32}
 fd_slack=${FD_SLACK:-2}
 fd_traffic_slack=${FD_TRAFFIC_SLACK:-10}
 disk_slack_kib=${DISK_SLACK_KIB:-64}
 drain_s=${DRAIN_S:-240}
 max_upload=1048576  # --max-upload-bytes 1M: the whole request may be 2 * 1M + 1M = 3 MiB
-for n in "$retention_s" "$queue_size" "$rss_growth_mib" "$fd_slack" "$fd_traffic_slack" \
+for n in "$retention_s" "$queue_size" "$warmup_min" "$rss_growth_mib" "$fd_slack" "$fd_traffic_slack" \
          "$disk_slack_kib" "$drain_s"; do
   [[ $n =~ ^[0-9]+$ ]] || { echo "soak: '$n' is not a whole number" >&2; exit 2; }
 done
@@ -655,17 +658,23 @@ else
   if (( last >= 1 )); then
     (( row_fds[$last] <= row_fds[1] + fd_traffic_slack )) ||
       failures+=("descriptors at minute $last ${row_fds[$last]}, at minute 1 ${row_fds[1]} (+$fd_traffic_slack allowed)")
-    # Minute 1 is the warm-up: the first jobs add about 235 MiB once (torch's caches, the
-    # allocator's arenas) to the 252 MiB of the loaded models. From then on each minute's peak
-    # (a job running) and the idle end stay near minute 1's peak: +10 MiB over minutes 2-3 on
-    # 2 cores (2026-12-16). 32 MiB is 3 times that drift and flags a leak of 1 MiB a job (about
-    # 34 jobs after minute 1 in a 3-minute run; longer runs catch smaller leaks).
-    growth=$(( (row_rss_max[$last] - row_rss_max[1]) / 1024 ))
-    idle_growth=$(( (idle_rss - row_rss_max[1]) / 1024 ))
+    # The warm-up: the first jobs add about 235 MiB once (torch's caches, the allocator's arenas)
+    # to the 252 MiB of the loaded models, and the arenas keep filling their 128 MiB top pad
+    # (pipeline/core/process_setup.cc) for minutes: a 30-minute run on 2 cores climbed for about
+    # 10 (2026-12-21), a 3-minute one settled in minute 1 (+10 MiB over minutes 2-3,
+    # 2026-12-16). After it each minute's peak (a job running) and the idle end stay near the
+    # warm-up's last peak. 32 MiB is 3 times the drift of short runs and flags a leak of 1 MiB a
+    # job (about 34 jobs after minute 1 of a 3-minute run; longer runs catch smaller leaks).
+    warm=$(( warmup_min < last ? warmup_min : last ))
+    growth=$(( (row_rss_max[$last] - row_rss_max[$warm]) / 1024 ))
+    idle_growth=$(( (idle_rss - row_rss_max[$warm]) / 1024 ))
     (( growth <= rss_growth_mib )) ||
-      failures+=("peak resident memory grew ${growth} MiB from minute 1 to minute $last (${rss_growth_mib} allowed)")
+      failures+=("peak resident memory grew ${growth} MiB from minute $warm (the warm-up's end) to minute $last (${rss_growth_mib} allowed)")
     (( idle_growth <= rss_growth_mib )) ||
-      failures+=("idle resident memory ${idle_growth} MiB over minute 1's peak (${rss_growth_mib} allowed)")
+      failures+=("idle resident memory ${idle_growth} MiB over minute $warm's peak (${rss_growth_mib} allowed)")
+    echo "soak: resident memory peak $(mib "${row_rss_max[1]}") MiB at minute 1," \
+         "$(mib "${row_rss_max[$warm]}") at minute $warm (the warm-up's end), $(mib "${row_rss_max[$last]}")" \
+         "at minute $last, $(mib "$idle_rss") idle"
   fi
 fi
 

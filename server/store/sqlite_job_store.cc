@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <fstream>
 #include <variant>
 
@@ -248,16 +249,34 @@ auto SqliteJobStore::with_reader(Fn&& fn) {
       idle_readers_.pop_back();
     }
   }
-  if (!reader) reader = open_database(data_dir_ / "jobs.db", SQLITE_OPEN_READONLY);
+  if (!reader) {
+    reader = open_database(data_dir_ / "jobs.db", SQLITE_OPEN_READONLY);
+    std::lock_guard<std::mutex> lock(readers_mutex_);
+    peak_readers_ = std::max(peak_readers_, ++open_readers_);
+  }
+  // A burst of concurrent requests opens a reader each; keeping them all would hold two
+  // descriptors each (database and WAL) for the process's life, so the pool keeps a few.
   struct GiveBack {
     SqliteJobStore& store;
     sqlite3* reader;
     ~GiveBack() {
-      std::lock_guard<std::mutex> lock(store.readers_mutex_);
-      store.idle_readers_.push_back(reader);
+      {
+        std::lock_guard<std::mutex> lock(store.readers_mutex_);
+        if (store.idle_readers_.size() < kMaxIdleReaders) {
+          store.idle_readers_.push_back(reader);
+          return;
+        }
+        --store.open_readers_;
+      }
+      sqlite3_close(reader);
     }
   } give_back{*this, reader};
   return fn(reader);
+}
+
+SqliteJobStore::ReaderCounts SqliteJobStore::reader_counts() {
+  std::lock_guard<std::mutex> lock(readers_mutex_);
+  return {open_readers_, peak_readers_, idle_readers_.size()};
 }
 
 void SqliteJobStore::migrate() {

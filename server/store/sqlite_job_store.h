@@ -2,8 +2,9 @@
 // The embedded store for one machine: job records in SQLite (WAL journal, so every accepted job
 // survives a killed process) and files under <data dir>/jobs/<id>/ (input/, work/, output/).
 // Writes go through one connection serialised by a mutex; reads through read-only connections
-// of their own, one per concurrent reader, so API reads wait neither on the writer nor on each
-// other. Change notifications stay in the process, which is the only one using the database.
+// of their own, one per concurrent reader (a few kept idle), so API reads wait neither on the
+// writer nor on each other. Change notifications stay in the process, which is the only one using
+// the database.
 
 #include <filesystem>
 #include <mutex>
@@ -57,6 +58,16 @@ class SqliteJobStore final : public JobStore {
 
   int schema_version();
 
+  // The read-only connections: open now (busy or idle), the most open at once so far, idle now.
+  struct ReaderCounts {
+    size_t open = 0;
+    size_t peak = 0;
+    size_t idle = 0;
+  };
+  ReaderCounts reader_counts();
+  // Idle readers kept for the next requests; more are closed as they finish.
+  static constexpr size_t kMaxIdleReaders = 2;
+
  private:
   std::filesystem::path job_dir(const std::string& id) const;
   void remove_job_files(const std::string& id);
@@ -71,6 +82,8 @@ class SqliteJobStore final : public JobStore {
   // HTTP threads on 2 cores, one preempted reader stalled every request behind it.
   std::mutex readers_mutex_;
   std::vector<sqlite3*> idle_readers_;
+  size_t open_readers_ = 0;
+  size_t peak_readers_ = 0;
 };
 
 }  // namespace p3d::server

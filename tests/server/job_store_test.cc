@@ -675,6 +675,32 @@ TEST(SqliteStoreTest, ARestartFreesClaimedDeliveries) {
   EXPECT_EQ(freed[0].attempts, 2);
 }
 
+// Concurrent reads open a connection each; once they end, the store keeps only a few (each holds
+// two descriptors for the process's life: the soak's idle descriptor count grew with the busiest
+// moment it had seen).
+TEST(SqliteStoreTest, ABurstOfReadersLeavesAtMostAFewOpen) {
+  TempDir dir;
+  SqliteJobStore store(dir.path);
+  JobRecord job = webhook_job("job-read", {"completed"});
+  ASSERT_EQ(store.insert(job, kInputs, 8), InsertOutcome::kInserted);
+  // Rounds of 16 readers until one round had more at once than the pool keeps.
+  for (int round = 0; round < 200 && store.reader_counts().peak <= SqliteJobStore::kMaxIdleReaders;
+       ++round) {
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 16; ++t) {
+      threads.emplace_back([&] {
+        for (int i = 0; i < 50; ++i) ASSERT_TRUE(store.get("job-read"));
+      });
+    }
+    for (auto& t : threads) t.join();
+  }
+  const auto counts = store.reader_counts();
+  ASSERT_GT(counts.peak, SqliteJobStore::kMaxIdleReaders) << "the readers never overlapped";
+  EXPECT_LE(counts.open, SqliteJobStore::kMaxIdleReaders);
+  EXPECT_EQ(counts.open, counts.idle);
+  EXPECT_TRUE(store.get("job-read")) << "a kept reader still reads";
+}
+
 TEST(SqliteStoreTest, AnimationRecordsAndTheirFiles) {
   TempDir dir;
   SqliteJobStore store(dir.path);
