@@ -9,7 +9,19 @@
 # accepted job to end, waits for retention to delete them, checks that disk and descriptors are
 # back to the baseline and that memory stayed flat, and stops the server with SIGTERM.
 #
-# Usage: server/bench/soak.sh MINUTES [--out DIR]
+# --distributed runs the same traffic against the distributed mode instead: a PostgreSQL server of
+# its own (tests/support/postgres_cluster.sh), two API replicas (`serve --workers 0`) taking the
+# requests in turn, two workers (`worker --workers 1`), and webhooks on every good job (start and
+# completed) to a receiver that verifies each call with the Standard Webhooks reference library
+# (tests/node/webhook_receiver.mjs). Every 5 minutes the second worker gets SIGKILL, mid-job when
+# it has one, and is started again; every 10 minutes the second API replica is taken out of the
+# rotation, stopped with SIGTERM and started again on its port. The first replica and the first
+# worker live through the run, and their memory and descriptors are the ones held to the rules.
+# At the end every completed job must have had its webhooks, each job killed mid-run must have
+# finished on its second attempt, and the database must hold no job, file or delivery after
+# retention.
+#
+# Usage: server/bench/soak.sh MINUTES [--distributed] [--out DIR]
 #   --out DIR (or env OUT)  where soak.tsv, serve.log and the *.log of problems go
 #                           (default: a new temp folder, printed)
 #   env PORTRAIT3D_BUILD_DIR  folder of the portrait3d executable (default ./build)
@@ -25,6 +37,10 @@
 #       FD_TRAFFIC_SLACK      allowed descriptors of the last minute over minute 1 (default 10)
 #       DISK_SLACK_KIB        allowed data folder (without jobs.db*) over the baseline (default 64)
 #       DRAIN_S               longest wait for the accepted jobs to end (default 240)
+#       DB_SLACK_KIB          --distributed: allowed database size over the baseline once idle
+#                             (default 4096)
+#       KILL_EVERY_S, RESTART_EVERY_S  --distributed: the worker kill's and the API replica
+#                             restart's periods (default 300, 600)
 # Exit status 0 only when every check passes (the verdict line says which failed).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -34,8 +50,10 @@ photos=$root/.deps/test-photos
 usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2; exit 2; }
 minutes=
 out=${OUT:-}
+distributed=0
 while [ $# -gt 0 ]; do
   case $1 in
+    --distributed) distributed=1; shift ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift 2 ;;
     --out=*) out=${1#--out=}; shift ;;
     -h|--help) usage ;;
@@ -53,9 +71,12 @@ fd_slack=${FD_SLACK:-2}
 fd_traffic_slack=${FD_TRAFFIC_SLACK:-10}
 disk_slack_kib=${DISK_SLACK_KIB:-64}
 drain_s=${DRAIN_S:-240}
+db_slack_kib=${DB_SLACK_KIB:-4096}
+kill_every_s=${KILL_EVERY_S:-300}
+restart_every_s=${RESTART_EVERY_S:-600}
 max_upload=1048576  # --max-upload-bytes 1M: the whole request may be 2 * 1M + 1M = 3 MiB
 for n in "$retention_s" "$queue_size" "$warmup_min" "$rss_growth_mib" "$fd_slack" "$fd_traffic_slack" \
-         "$disk_slack_kib" "$drain_s"; do
+         "$disk_slack_kib" "$drain_s" "$db_slack_kib" "$kill_every_s" "$restart_every_s"; do
   [[ $n =~ ^[0-9]+$ ]] || { echo "soak: '$n' is not a whole number" >&2; exit 2; }
 done
 (( retention_s >= 20 && queue_size >= 2 )) || { echo "soak: RETENTION_S >= 20, QUEUE_SIZE >= 2" >&2; exit 2; }
@@ -65,11 +86,16 @@ if [ ! -f "$photos/grace_hopper.jpg" ] || [ ! -f "$photos/astronaut.png" ]; then
   "$root/deploy/install_test_data.sh"
 fi
 command -v curl >/dev/null || { echo "soak: curl missing" >&2; exit 1; }
+if (( distributed )); then
+  command -v psql >/dev/null || { echo "soak: psql missing (deploy/test-packages.txt)" >&2; exit 1; }
+  [ -d "$root/tests/node/node_modules/standardwebhooks" ] || "$root/deploy/install_test_data.sh"
+fi
 
 if [ -z "$out" ]; then out=$(mktemp -d "${TMPDIR:-/tmp}/portrait3d-soak.XXXXXX"); fi
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
-rm -f "$out"/{soak.tsv,serve.log,bad_mismatch.log,unexpected.log,conn_err.log}
+rm -f "$out"/{soak.tsv,serve.log,bad_mismatch.log,unexpected.log,conn_err.log,webhooks.log} \
+  "$out"/{api,worker}[12]*.log "$out"/receiver.log
 work=$(mktemp -d)
 data=$work/data       # the server's data folder
 st=$work/state        # what the loops know: jobs/<id>.{job,state,cancel,deleted}, req.<loop>
@@ -79,15 +105,21 @@ mkdir -p "$st/jobs" "$fx" "$tmp"
 stop_file=$st/stop
 server_pid=
 loop_pids=()
+declare -A proc_pid proc_port proc_runs  # --distributed: api1 api2 worker1 worker2
+receiver_pid=
 cleanup() {
   touch "$stop_file"
   local pid
   for pid in "${loop_pids[@]}"; do kill "$pid" 2>/dev/null || true; done
   for pid in "${loop_pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-  if [ -n "$server_pid" ] && kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-  fi
+  for pid in "$server_pid" "${proc_pid[@]}"; do
+    if [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null; then
+      kill -TERM "$pid" 2>/dev/null || true
+      wait "$pid" 2>/dev/null || true
+    fi
+  done
+  [ -z "$receiver_pid" ] || { kill "$receiver_pid" 2>/dev/null; wait "$receiver_pid" 2>/dev/null; } || true
+  [ ! -f "$work/postgres.state" ] || "$root/tests/support/postgres_cluster.sh" stop "$work/postgres.state" >/dev/null || true
   rm -rf "$work"
 }
 trap cleanup EXIT
@@ -112,45 +144,120 @@ for _ in 1 2 3 4 5; do cat "$style"; done >"$fx/over_body.png"
 
 shopt -s nullglob
 
+# put_file FILE TEXT: FILE holds TEXT and a newline, replaced at once (readers never see half).
+put_file() { printf '%s\n' "$2" >"$1.tmp" && mv -f "$1.tmp" "$1"; }
+
 # --- the server ------------------------------------------------------------------------------
 janitor_s=$(( retention_s / 4 < 60 ? retention_s / 4 : 60 ))  # JobRunner::janitor_loop's period
 source "$root/server/bench/start_server.sh"
-start_server "$out/serve.log" --data-dir "$data" --retention "${retention_s}s" \
-  --queue-size "$queue_size" --max-upload-bytes "$max_upload"
-for _ in $(seq 1 100); do
-  [ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" = 200 ] && break
-  sleep 0.2
-done
-
-# --- measurements ----------------------------------------------------------------------------
-server_alive() {  # not exited, and not a zombie waiting for us
-  local key value
-  [ -r "/proc/$server_pid/status" ] || return 1
-  while read -r key value _; do
-    if [ "$key" = State: ]; then [ "$value" != Z ]; return; fi
-  done <"/proc/$server_pid/status"
+wait_ready() {  # wait_ready URL: until its /readyz answers 200 (at most 20 s); fails if it never does
+  for _ in $(seq 1 100); do
+    [ "$(curl -s -o /dev/null -w '%{http_code}' "$1/readyz")" = 200 ] && return 0
+    sleep 0.2
+  done
   return 1
 }
-rss_kib() {
+# --distributed: launch NAME [PORT] starts (again) the cluster's process NAME, its output in
+# NAME.RUN.log; the caller's server_pid stays.
+launch() {
+  local name=$1 want=${2:-0} keep=$server_pid args=()
+  proc_runs[$name]=$(( ${proc_runs[$name]:-0} + 1 ))
+  case $name in
+    api*) args=(serve --workers 0 --port "$want" --queue-size "$queue_size" --max-upload-bytes "$max_upload") ;;
+    worker*) args=(worker --workers 1 --health-port "$want") ;;
+  esac
+  start_process "$out/$name.${proc_runs[$name]}.log" "${args[@]}" --data-dir "$work/$name" "${cluster_args[@]}"
+  proc_pid[$name]=$server_pid proc_port[$name]=$port
+  server_pid=$keep
+}
+api_of() { echo "http://127.0.0.1:${proc_port[$1]}"; }
+if (( distributed )); then
+  "$root/tests/support/postgres_cluster.sh" start "$work/postgres.state" >/dev/null
+  pg_url=$(sed -n 2p "$work/postgres.state")
+  secret=whsec_$(head -c 32 /dev/urandom | base64 -w 0)
+  node "$root/tests/node/webhook_receiver.mjs" "$secret" "$work/receiver.port" >"$out/receiver.log" 2>&1 &
+  receiver_pid=$!
+  for _ in $(seq 1 100); do [ -s "$work/receiver.port" ] && break; sleep 0.1; done
+  [ -s "$work/receiver.port" ] || { cat "$out/receiver.log" >&2; echo "soak: no webhook receiver" >&2; exit 1; }
+  receiver=http://127.0.0.1:$(cat "$work/receiver.port")
+  job_params="${job_params%\}},\"webhook\":\"$receiver/soak\",\"webhook_events_filter\":[\"start\",\"completed\"]}"
+  cluster_args=(--store "$pg_url" --retention "${retention_s}s" --webhook-secret "$secret"
+                --webhook-allow-hosts 127.0.0.1)
+  for name in api1 api2 worker1 worker2; do launch "$name"; done
+  server_pid=${proc_pid[worker1]}  # the process that runs jobs through the whole run
+  base=http://soak-api.invalid     # requests name it; req sends each to a replica of the rotation
+  put_file "$st/rotation" "$(api_of api1)"$'\n'"$(api_of api2)"
+  wait_ready "$(api_of api1)" && wait_ready "$(api_of api2)" ||
+    { echo "soak: the API replicas did not get ready" >&2; exit 1; }
+else
+  start_server "$out/serve.log" --data-dir "$data" --retention "${retention_s}s" \
+    --queue-size "$queue_size" --max-upload-bytes "$max_upload"
+  wait_ready "$base" || { echo "soak: the server did not get ready" >&2; exit 1; }
+fi
+api_url() {  # where a request goes: a replica of the rotation, or the one server
+  if (( distributed )); then
+    local urls
+    mapfile -t urls <"$st/rotation"
+    echo "${urls[RANDOM % ${#urls[@]}]}"
+  else
+    echo "$base"
+  fi
+}
+
+# --- measurements ----------------------------------------------------------------------------
+pid_alive() {  # pid_alive PID: not exited, and not a zombie waiting for us
+  local key value
+  [ -r "/proc/$1/status" ] || return 1
+  while read -r key value _; do
+    if [ "$key" = State: ]; then [ "$value" != Z ]; return; fi
+  done <"/proc/$1/status"
+  return 1
+}
+server_alive() {  # the server, or every process of the cluster
+  if (( distributed )); then
+    local name
+    for name in api1 api2 worker1 worker2; do pid_alive "${proc_pid[$name]}" || return 1; done
+  else
+    pid_alive "$server_pid"
+  fi
+}
+rss_kib() {  # rss_kib [PID] (default: the server)
   local key value
   while read -r key value _; do
     if [ "$key" = VmRSS: ]; then echo "$value"; return; fi
-  done <"/proc/$server_pid/status" 2>/dev/null
+  done <"/proc/${1:-$server_pid}/status" 2>/dev/null
   echo 0
 }
 mib() { awk -v k="$1" 'BEGIN { printf "%.1f", k / 1024 }'; }
-fd_count() { { find "/proc/$server_pid/fd" -mindepth 1 -maxdepth 1 2>/dev/null || true; } | wc -l; }
-db_kib() {
+fd_count() { { find "/proc/${1:-$server_pid}/fd" -mindepth 1 -maxdepth 1 2>/dev/null || true; } | wc -l; }
+sql() { psql "$pg_url" -Atqc "$1" 2>/dev/null || true; }  # --distributed: one value or rows
+store_rows() {  # --distributed: the rows of jobs, their files and webhook deliveries
+  sql "SELECT (SELECT count(*) FROM jobs) + (SELECT count(*) FROM job_files) + (SELECT count(*) FROM webhook_deliveries)"
+}
+db_kib() {  # the job store: SQLite's files, or the PostgreSQL database
+  if (( distributed )); then
+    sql "SELECT (pg_database_size(current_database()) + 1023) / 1024"
+    return
+  fi
   local total=0 f
   for f in "$data"/jobs.db "$data"/jobs.db-wal "$data"/jobs.db-shm; do
     [ -e "$f" ] && total=$((total + $(stat -c %s "$f")))
   done
   echo $(( (total + 1023) / 1024 ))
 }
-data_kib() { { du -sk --exclude='jobs.db*' "$data" 2>/dev/null || true; } | awk '{ print $1 + 0 }'; }
-job_dirs() { { find "$data/jobs" -mindepth 1 -maxdepth 1 2>/dev/null || true; } | wc -l; }
-metric_sum() {  # metric_sum PATTERN: sum of the /metrics samples whose line matches PATTERN
-  { curl -s --max-time 10 "$base/metrics" || true; } |
+data_dirs() { if (( distributed )); then echo "$work"/{api,worker}[12]; else echo "$data"; fi; }
+data_kib() {
+  # shellcheck disable=SC2046
+  { du -sck --exclude='jobs.db*' $(data_dirs) 2>/dev/null || true; } | awk 'END { print $1 + 0 }'
+}
+job_dirs() {
+  local d
+  for d in $(data_dirs); do
+    find "$d/jobs" -mindepth 1 -maxdepth 1 2>/dev/null || true
+  done | wc -l
+}
+metric_sum() {  # metric_sum PATTERN [URL]: sum of the /metrics samples whose line matches PATTERN
+  { curl -s --max-time 10 "${2:-$(api_url)}/metrics" || true; } |
     awk -v p="$1" '$0 !~ /^#/ && $0 ~ p { s += $NF } END { print s + 0 }'
 }
 cat_files() { if (( $# )); then cat "$@" 2>/dev/null || true; fi; }  # no files: nothing, not stdin
@@ -168,6 +275,12 @@ read_body() { body=; [ -s "$1" ] && { IFS= read -r -d '' body <"$1" || true; }; 
 # the answer. A status outside EXPECT ("200|304") is noted as unexpected; no answer as conn_err.
 req() {
   local loop=$1 name=$2 expect=$3; shift 3
+  if (( distributed )); then  # to a replica of the rotation
+    local arg to args=()
+    to=$(api_url)
+    for arg in "$@"; do [[ $arg == "$base"* ]] && arg=$to${arg#"$base"}; args+=("$arg"); done
+    set -- "${args[@]}"
+  fi
   body_file=$tmp/$loop.body hdr_file=$tmp/$loop.hdr
   : >"$body_file"; : >"$hdr_file"
   code=$(curl -s -o "$body_file" -D "$hdr_file" -w '%{http_code}' --max-time 30 "$@" 2>/dev/null)
@@ -198,8 +311,8 @@ json_error_code() { [[ $body =~ \"error\":\{\"code\":\"([a-z_]+)\" ]] && echo "$
 
 # The registry of accepted jobs: jobs/<id>.job "seq kind" (written once by the submitter or, for a
 # bad request the server took, by the bad-request loop), <id>.state "state epoch [error]" (the
-# poller), <id>.cancel "status epoch" and <id>.deleted (the delete loop).
-put_file() { printf '%s\n' "$2" >"$1.tmp" && mv -f "$1.tmp" "$1"; }
+# poller), <id>.attempts (the poller, once it ended), <id>.cancel "status epoch" and <id>.deleted
+# (the delete loop).
 register() { put_file "$st/jobs/$1.job" "$2 $3"; }
 job_state() {  # job_state ID: sets $state (queued when never polled) and $seen (epoch of it)
   state=queued seen=0 err=
@@ -281,6 +394,9 @@ poll_once() {  # GET every job not yet ended; echoes how many are still queued o
       if [ -z "$now_state" ]; then note unexpected "get_job: no state in ${body:0:200}"; continue; fi
       if [ "$now_state" != "$state" ]; then
         put_file "$st/jobs/$id.state" "$now_state $EPOCHSECONDS $(json_error_code)"
+        if is_terminal "$now_state" && [[ $body =~ \"attempts\":([0-9]+) ]]; then
+          put_file "$st/jobs/$id.attempts" "${BASH_REMATCH[1]}"
+        fi
       fi
       is_terminal "$now_state" || pending=$((pending + 1))
     else
@@ -514,18 +630,32 @@ count_jobs() {  # sets accepted succeeded failed canceled live (strays are not c
     esac
   done
 }
+# The memory and descriptor columns are the server's; with --distributed, the first worker's,
+# followed by the first API replica's (api_rss, api_fds), the webhook calls received so far and
+# the kills and restarts done.
 columns=(minute rss_mib rss_min_mib rss_max_mib fds db_kib data_kib job_dirs requests accepted
          succeeded failed canceled live http_429 bad_mismatch unexpected http_5xx conn_err deaths)
+heads=(minute rss min max fds db_KiB data_KiB dirs reqs acc ok fail canc live 429 bad unexp 5xx conn dead)
+row_format='%-6s %7s %7s %7s %4s %6s %7s %4s %6s %5s %5s %4s %5s %4s %4s %4s %5s %4s %4s %4s'
+if (( distributed )); then
+  columns+=(api_rss_mib api_fds webhook_calls kills restarts)
+  heads+=(api_rss api_fds hooks kill rest)
+  row_format+=' %7s %7s %5s %4s %4s'
+fi
 printf '%s\n' "$(IFS=$'\t'; echo "${columns[*]}")" >"$out/soak.tsv"
-print_header() { printf '%-6s %7s %7s %7s %4s %6s %7s %4s %6s %5s %5s %4s %5s %4s %4s %4s %5s %4s %4s %4s\n' \
-  minute rss min max fds db_KiB data_KiB dirs reqs acc ok fail canc live 429 bad unexp 5xx conn dead; }
-deaths=0
-declare -A row_rss_max row_fds row_rss
+# shellcheck disable=SC2059
+print_header() { printf "$row_format\n" "${heads[@]}"; }
+deaths=0 kills=0 restarts=0
+declare -A row_rss_max row_fds row_rss row_api_rss row_api_fds
+receiver_calls() { { curl -s --max-time 10 "$receiver/received" || true; } | { grep -o '"verified":' || true; } | wc -l; }
 row() {  # row LABEL RSS_MIN_KIB RSS_MAX_KIB: measures now, prints and appends one row
-  local label=$1 rss http5 r429 values
+  local label=$1 rss http5=0 r429 values url
   rss=$(rss_kib)
   count_jobs
-  http5=$(metric_sum '^portrait3d_http_requests_total.*status="5')
+  # 5xx by the servers' counters (a restarted replica's start from 0) or by the clients' own.
+  while read -r url; do
+    http5=$(( http5 + $(metric_sum '^portrait3d_http_requests_total.*status="5' "$url") ))
+  done < <(if (( distributed )); then cat "$st/rotation"; else echo "$base"; fi)
   local client5; client5=$(count_status 500-599 "$st"/req.*)
   (( client5 > http5 )) && http5=$client5
   r429=$(count_status 429-429 "$st"/req.submit*)
@@ -533,19 +663,66 @@ row() {  # row LABEL RSS_MIN_KIB RSS_MAX_KIB: measures now, prints and appends o
           "$(db_kib)" "$(data_kib)" "$(job_dirs)" "$(lines "$st"/req.*)" "$accepted" "$succeeded"
           "$failed" "$canceled" "$live" "$r429" "$(lines "$out/bad_mismatch.log")"
           "$(lines "$out/unexpected.log")" "$http5" "$(lines "$out/conn_err.log")" "$deaths")
-  printf '%-6s %7s %7s %7s %4s %6s %7s %4s %6s %5s %5s %4s %5s %4s %4s %4s %5s %4s %4s %4s\n' "${values[@]}"
+  if (( distributed )); then
+    local api_rss api_fds
+    api_rss=$(rss_kib "${proc_pid[api1]}") api_fds=$(fd_count "${proc_pid[api1]}")
+    values+=("$(mib "$api_rss")" "$api_fds" "$(receiver_calls)" "$kills" "$restarts")
+    row_api_rss[$label]=$api_rss row_api_fds[$label]=$api_fds
+  fi
+  # shellcheck disable=SC2059
+  printf "$row_format\n" "${values[@]}"
   printf '%s\n' "$(IFS=$'\t'; echo "${values[*]}")" >>"$out/soak.tsv"
   row_rss[$label]=$rss row_rss_max[$label]=${3:-$rss} row_fds[$label]=${values[4]}
   last_http5=$http5
 }
 
-echo "soak: $minutes min against $base (pid $server_pid), data in $data, results in $out"
+# --distributed: the disruptions, done by the main loop between its measurements.
+running_jobs_of() {  # the jobs the worker process PID runs now (its name is host:PID:random)
+  sql "SELECT id FROM jobs WHERE state = 'running' AND worker LIKE '%:$1:%'"
+}
+kill_worker() {  # SIGKILL to the second worker, mid-job if it gets one within 30 s; started again
+  local pid=${proc_pid[worker2]} ids= deadline=$((EPOCHSECONDS + 30))
+  while ids=$(running_jobs_of "$pid"); [ -z "$ids" ] && (( EPOCHSECONDS < deadline )); do sleep 0.5; done
+  kill -KILL "$pid"
+  wait "$pid" 2>/dev/null || true
+  kills=$((kills + 1))
+  echo "$EPOCHSECONDS" >>"$st/disruptions"
+  [ -z "$ids" ] || printf '%s\n' $ids >>"$st/killed_jobs"
+  printf 'soak:   %(%T)T SIGKILL to worker 2 (pid %s), %s\n' -1 "$pid" "$([ -n "$ids" ] && echo "mid-job $ids" || echo idle)"
+  launch worker2
+}
+restart_api() {  # the second API replica out of the rotation, SIGTERM, started again, back in
+  local pid=${proc_pid[api2]} rc=0 t=$EPOCHSECONDS
+  put_file "$st/rotation" "$(api_of api1)"
+  sleep 2  # what was sent to it before gets its answer (a load balancer's drain)
+  kill -TERM "$pid"
+  wait "$pid" || rc=$?
+  (( rc == 0 )) || failures+=("API replica 2 exited with status $rc on SIGTERM")
+  local stopped=$((EPOCHSECONDS - t))
+  echo "$EPOCHSECONDS" >>"$st/disruptions"
+  launch api2 "${proc_port[api2]}"
+  wait_ready "$(api_of api2)" || failures+=("API replica 2 was not ready again within 20 s")
+  put_file "$st/rotation" "$(api_of api1)"$'\n'"$(api_of api2)"
+  restarts=$((restarts + 1))
+  printf 'soak:   %(%T)T API replica 2 restarted: SIGTERM exit %s after %ss, in the rotation again after %ss\n' \
+    -1 "$rc" "$stopped" "$((EPOCHSECONDS - t))"
+}
+
+if (( distributed )); then
+  echo "soak: $minutes min against 2 API replicas ($(tr '\n' ' ' <"$st/rotation")) and 2 workers" \
+       "(pids ${proc_pid[worker1]} ${proc_pid[worker2]}) on PostgreSQL, webhooks to $receiver; results in $out"
+  echo "soak: SIGKILL to worker 2 every ${kill_every_s}s, API replica 2 restarted every ${restart_every_s}s;" \
+       "the rules hold worker 1 (the rss and fds columns) and API replica 1 (api_rss, api_fds)"
+else
+  echo "soak: $minutes min against $base (pid $server_pid), data in $data, results in $out"
+fi
 echo "soak: retention ${retention_s}s; the janitor runs every ${janitor_s}s (retention / 4, at most 60 s)," \
      "so a finished job's files go ${retention_s}-$((retention_s + janitor_s))s after it ended"
 echo "soak: queue $queue_size, a submission every ${submit_every}s (skipped while the queue holds" \
      ">= $((queue_size - 1))), a burst of $((queue_size + 2)) each minute; params $job_params"
 print_header
 base_fds=$(fd_count) base_data=$(data_kib) base_db=$(db_kib) base_rss=$(rss_kib)
+(( distributed )) && base_api_fds=$(fd_count "${proc_pid[api1]}")
 row 0
 
 submit_loop & loop_pids+=($!)
@@ -559,10 +736,16 @@ loop_names=(submit poll delete events download browse bad)
 
 failures=()
 t0=$EPOCHSECONDS
+next_kill=$((t0 + kill_every_s)) next_restart=$((t0 + restart_every_s))
 for ((m = 1; m <= minutes; ++m)); do
   lo=999999999 hi=0
   while (( EPOCHSECONDS < t0 + 60 * m )); do
     if ! server_alive; then deaths=1; break 2; fi
+    if (( distributed && EPOCHSECONDS >= next_kill )); then kill_worker; next_kill=$((next_kill + kill_every_s)); fi
+    if (( distributed && EPOCHSECONDS >= next_restart )); then
+      restart_api
+      next_restart=$((next_restart + restart_every_s))
+    fi
     r=$(rss_kib); (( r < lo )) && lo=$r; (( r > hi )) && hi=$r
     sleep 1
   done
@@ -622,16 +805,64 @@ else
   (( ${#bad_cancel[@]} == 0 )) || failures+=("cancels not honoured: ${bad_cancel[*]:0:5}")
   (( ${#failed_jobs[@]} == 0 )) || failures+=("${#failed_jobs[@]} good jobs failed: ${failed_jobs[*]:0:5}")
 
+  if (( distributed )); then
+    # A job its worker died under runs again elsewhere: it succeeds on its second attempt (or
+    # the traffic canceled or deleted it), as the poller saw it end.
+    killed_n=0 killed_done=0 killed_gone=0 killed_bad=()
+    while read -r id; do
+      killed_n=$((killed_n + 1))
+      job_state "$id"
+      kattempts=?
+      [ -e "$st/jobs/$id.attempts" ] && read -r kattempts <"$st/jobs/$id.attempts"
+      if [[ $state == canceled || ( $state == succeeded && $kattempts == 2 ) ]]; then
+        killed_done=$((killed_done + 1))
+      elif [ -e "$st/jobs/$id.deleted" ] && ! is_terminal "$state"; then
+        killed_gone=$((killed_gone + 1))
+      else
+        killed_bad+=("$id:$state/attempts=$kattempts")
+      fi
+    done < <(cat_files "$st/killed_jobs")
+    echo "soak: $kills SIGKILLs to worker 2 hit $killed_n running jobs: $killed_done ended (succeeded" \
+         "on attempt 2, or canceled), $killed_gone were deleted by the traffic before they ended"
+    (( ${#killed_bad[@]} == 0 )) ||
+      failures+=("jobs killed mid-run did not succeed on their second attempt: ${killed_bad[*]:0:5}")
+    # Webhooks: every job seen ended got its completed call (a succeeded one its start call too),
+    # each verified, none twice but around a kill or restart. Retries may still be due.
+    for f in "$st"/jobs/*.job; do
+      id=${f##*/}; id=${id%.job}
+      read -r seq kind <"$f"
+      job_state "$id"
+      [ "$kind" != stray ] && is_terminal "$state" && echo "$id $state"
+    done >"$work/ended_jobs"
+    echo "soak: checking the webhook calls (waiting up to 120 s for retries)"
+    if node "$root/server/bench/soak_webhooks.mjs" "$receiver" "$work/ended_jobs" "$st/disruptions" 120 \
+         >"$out/webhooks.log" 2>&1; then
+      echo "soak: webhooks: $(head -n 1 "$out/webhooks.log")"
+    else
+      sed 's/^/soak:   /' "$out/webhooks.log"
+      failures+=("webhooks: $(grep -c '^problem' "$out/webhooks.log") problems ($out/webhooks.log)")
+    fi
+    for name in api1 worker1; do
+      echo "soak: $name's webhook counters: $(metric_sum '^portrait3d_webhook_deliveries_total' \
+        "http://127.0.0.1:${proc_port[$name]}") delivered, $(metric_sum '^portrait3d_webhook_retries_total' \
+        "http://127.0.0.1:${proc_port[$name]}") retried, $(metric_sum '^portrait3d_webhook_failures_total' \
+        "http://127.0.0.1:${proc_port[$name]}") failed"
+    done
+  fi
+
   # Retention: every finished job, its row and its folder go within retention + janitor period.
   wait_s=$((retention_s + janitor_s + 30))
   echo "soak: waiting up to ${wait_s}s for retention to delete every job"
   deadline=$((drained_at + wait_s)) listed=-1 next_note=$((EPOCHSECONDS + 30))
   while (( EPOCHSECONDS < deadline )) && server_alive; do
     dirs=$(job_dirs)
-    listed=$({ curl -s --max-time 10 "$base/v1/jobs?limit=100" || true; } | { grep -o '"id":"' || true; } | wc -l)
-    (( dirs == 0 && listed == 0 )) && break
+    listed=$({ curl -s --max-time 10 "$(api_url)/v1/jobs?limit=100" || true; } | { grep -o '"id":"' || true; } | wc -l)
+    rows=0
+    (( distributed )) && rows=$(store_rows)
+    (( dirs == 0 && listed == 0 && rows == 0 )) && break
     if (( EPOCHSECONDS >= next_note )); then
-      echo "soak:   $dirs job folders, $listed jobs listed, $((deadline - EPOCHSECONDS))s left"
+      echo "soak:   $dirs job folders, $listed jobs listed${rows:+, $rows rows in the database}," \
+           "$((deadline - EPOCHSECONDS))s left"
       next_note=$((EPOCHSECONDS + 30))
     fi
     sleep 5
@@ -639,11 +870,23 @@ else
   server_alive || { deaths=1; failures+=("the server died while waiting for retention"); }
   sleep 2  # let the last requests' connections close
   row idle
-  db_files=
-  for f in jobs.db jobs.db-wal jobs.db-shm; do
-    [ -e "$data/$f" ] && db_files+="${db_files:+, }$f $(( ($(stat -c %s "$data/$f") + 1023) / 1024 )) KiB"
-  done
-  echo "soak: the job store once idle: $db_files (SQLite keeps freed pages and the WAL file's size)"
+  if (( distributed )); then
+    # Autovacuum frees the deleted rows and gives back the empty pages at a table's end; it
+    # looks every minute (autovacuum_naptime).
+    (( rows == 0 )) || failures+=("$rows rows (jobs, files, deliveries) left in the database after retention")
+    deadline=$((EPOCHSECONDS + 150))
+    while idle_db=$(db_kib); (( idle_db > base_db + db_slack_kib && EPOCHSECONDS < deadline )); do sleep 5; done
+    peak_db=$(cut -f 6 "$out/soak.tsv" | sort -n | tail -n 1)
+    echo "soak: the database once idle: $idle_db KiB; at the start $base_db KiB, at most $peak_db KiB during the run"
+    (( idle_db <= base_db + db_slack_kib )) ||
+      failures+=("database ${idle_db} KiB once idle, baseline ${base_db} KiB (+${db_slack_kib} allowed)")
+  else
+    db_files=
+    for f in jobs.db jobs.db-wal jobs.db-shm; do
+      [ -e "$data/$f" ] && db_files+="${db_files:+, }$f $(( ($(stat -c %s "$data/$f") + 1023) / 1024 )) KiB"
+    done
+    echo "soak: the job store once idle: $db_files (SQLite keeps freed pages and the WAL file's size)"
+  fi
 
   last=$minutes
   while (( last > 0 )) && [ -z "${row_fds[$last]:-}" ]; do last=$((last - 1)); done
@@ -675,18 +918,46 @@ else
     echo "soak: resident memory peak $(mib "${row_rss_max[1]}") MiB at minute 1," \
          "$(mib "${row_rss_max[$warm]}") at minute $warm (the warm-up's end), $(mib "${row_rss_max[$last]}")" \
          "at minute $last, $(mib "$idle_rss") idle"
+    if (( distributed )); then  # the surviving API replica: the same rules (its rows' samples)
+      api_growth=$(( (row_api_rss[$last] - row_api_rss[$warm]) / 1024 ))
+      api_idle_growth=$(( (row_api_rss[idle] - row_api_rss[$warm]) / 1024 ))
+      (( api_growth <= rss_growth_mib && api_idle_growth <= rss_growth_mib )) ||
+        failures+=("API replica 1's resident memory grew ${api_growth} MiB from minute $warm to minute $last, idle ${api_idle_growth} MiB (${rss_growth_mib} allowed)")
+      (( row_api_fds[idle] <= base_api_fds + fd_slack )) ||
+        failures+=("API replica 1's idle descriptors ${row_api_fds[idle]}, baseline $base_api_fds (+$fd_slack allowed)")
+      echo "soak: API replica 1's resident memory $(mib "${row_api_rss[1]}") MiB at minute 1," \
+           "$(mib "${row_api_rss[$warm]}") at minute $warm, $(mib "${row_api_rss[$last]}") at minute $last," \
+           "$(mib "${row_api_rss[idle]}") idle; descriptors $base_api_fds at the start, ${row_api_fds[idle]} idle"
+    fi
   fi
 fi
 
 (( last_http5 == 0 )) || failures+=("$last_http5 answers were 5xx")
-log_errors=$({ grep -cE '"level":"(error|critical)"' "$out/serve.log" || true; })
-(( log_errors == 0 )) || failures+=("the server logged $log_errors errors ($out/serve.log)")
+logs=("$out/serve.log")
+(( distributed )) && logs=("$out"/api[12].*.log "$out"/worker[12].*.log)
+log_errors=$({ cat "${logs[@]}" | grep -cE '"level":"(error|critical)"' || true; })
+(( log_errors == 0 )) || failures+=("the servers logged $log_errors errors (${logs[*]})")
 [ ! -s "$out/bad_mismatch.log" ] || failures+=("$(lines "$out/bad_mismatch.log") bad requests got another answer than documented ($out/bad_mismatch.log)")
 [ ! -s "$out/unexpected.log" ] || failures+=("$(lines "$out/unexpected.log") unexpected answers to good requests ($out/unexpected.log)")
 [ ! -s "$out/conn_err.log" ] || failures+=("$(lines "$out/conn_err.log") requests got no answer ($out/conn_err.log)")
 
 # --- SIGTERM: the server must stop and exit 0 --------------------------------------------------
-if server_alive; then
+if (( distributed )); then
+  for name in api1 api2 worker1 worker2; do
+    pid=${proc_pid[$name]} stop_started=$EPOCHSECONDS rc=0
+    if pid_alive "$pid"; then
+      kill -TERM "$pid"
+      wait "$pid" || rc=$?
+      echo "soak: SIGTERM: $name exited with status $rc after $((EPOCHSECONDS - stop_started))s"
+      (( rc == 0 )) || failures+=("$name exited with status $rc on SIGTERM")
+    else
+      wait "$pid" || rc=$?
+      echo "soak: $name had already exited (status $rc)"
+    fi
+    proc_pid[$name]=
+  done
+  server_pid=
+elif server_alive; then
   kill -TERM "$server_pid"
   stop_started=$EPOCHSECONDS
   rc=0; wait "$server_pid" || rc=$?
@@ -701,7 +972,7 @@ fi
 
 cat_files "$st"/req.* | awk '{ n[$1 " " $2]++ } END { for (k in n) print k, n[k] }' | sort >"$out/requests.txt"
 echo "soak: baseline: ${base_rss:+$(mib "$base_rss") MiB resident, }$base_fds descriptors," \
-     "data ${base_data} KiB, jobs.db* ${base_db} KiB; table: $out/soak.tsv"
+     "data ${base_data} KiB, job store ${base_db} KiB; table: $out/soak.tsv"
 echo "soak: requests by name and status ($out/requests.txt):"
 awk '{ item = $1 " " $2 "=" $3
        if (length(line) + length(item) > 92) { print "soak:   " line ","; line = "" }

@@ -166,6 +166,7 @@ class JobStore {
   virtual CancelOutcome cancel(const std::string& id) = 0;
   // Deletes finished jobs that ended before `before_ms`, with their files, and the webhook
   // deliveries settled before it; one caller at a time across processes. Returns the jobs' ids.
+  // A shared store also drops this process's local copies of jobs that no longer run.
   virtual std::vector<std::string> expire(int64_t before_ms) = 0;
 
   // --- the webhook outbox ----------------------------------------------------------------------

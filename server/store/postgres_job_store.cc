@@ -3,6 +3,7 @@
 #include <condition_variable>
 #include <fstream>
 #include <mutex>
+#include <set>
 
 #include <spdlog/spdlog.h>
 #include <pqxx/pqxx>
@@ -642,7 +643,33 @@ CancelOutcome PostgresJobStore::cancel(const std::string& id) {
   });
 }
 
+// A worker killed mid-job leaves the job's scratch folder behind, and the job goes on elsewhere
+// (or ends): without this a worker restarted on the same data dir kept one job's inputs and
+// work files per crash. Folders of jobs running now stay, as another worker on this machine may
+// share the data dir.
+void PostgresJobStore::remove_stale_scratch() {
+  std::error_code error;
+  std::vector<std::string> ids;
+  for (const auto& entry : fs::directory_iterator(data_dir_ / "scratch", error)) {
+    ids.push_back(entry.path().filename().string());
+  }
+  if (ids.empty()) return;
+  const auto running = pool_->with([&](pqxx::connection& c) {
+    pqxx::nontransaction q(c);
+    std::set<std::string> out;
+    // As many rows as jobs run at once anywhere: a few dozen at most.
+    for (const auto& row : q.exec("SELECT id FROM jobs WHERE state = 'running'")) {
+      out.insert(row[0].as<std::string>());
+    }
+    return out;
+  });
+  for (const std::string& id : ids) {
+    if (!running.count(id)) fs::remove_all(scratch_dir(id), error);
+  }
+}
+
 std::vector<std::string> PostgresJobStore::expire(int64_t before_ms) {
+  remove_stale_scratch();
   return pool_->with([&](pqxx::connection& c) {
     pqxx::work tx(c);
     std::vector<std::string> ids;

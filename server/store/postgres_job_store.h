@@ -71,6 +71,7 @@ class PostgresJobStore final : public JobStore {
   void migrate();
   void listen_loop();
   std::filesystem::path scratch_dir(const std::string& id) const;
+  void remove_stale_scratch();
 
   std::string url_;
   std::filesystem::path data_dir_;

@@ -9,7 +9,8 @@
 //   PUT  /mode/fail-first/N answer the first N calls of each webhook-id 500, later ones 200
 //   GET  /received          the calls so far, oldest first: [{id, timestamp, status, verified,
 //                           verified_with_other_secret, error, body, raw, path, method,
-//                           ms_after_finish: receipt minus the body's finished_at, or null}]
+//                           ms_after_finish: receipt minus the body's finished_at, or null,
+//                           received_ms: receipt, Unix milliseconds}]
 import http from "node:http";
 import fs from "node:fs";
 import crypto from "node:crypto";
@@ -71,6 +72,7 @@ const server = http.createServer((req, res) => {
       raw: body.toString("utf8"),
       body: parsed,
       ms_after_finish: parsed?.finished_at ? Date.now() - Date.parse(parsed.finished_at) : null,
+      received_ms: Date.now(),
     });
     res.writeHead(status, { "Content-Type": "text/plain" }).end(status === 200 ? "ok" : "down");
   });

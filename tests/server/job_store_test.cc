@@ -475,6 +475,33 @@ TEST_F(PostgresStoreTest, OneJanitorExpiresEachJobOnce) {
   EXPECT_TRUE(a->count_by_state().empty());
 }
 
+// A worker killed mid-job leaves the job's scratch folder; the janitor of the worker started
+// again on the same data dir removes it, and keeps the folders of jobs running now.
+TEST_F(PostgresStoreTest, TheJanitorRemovesScratchOfJobsThatNoLongerRun) {
+  auto store = open();
+  JobRecord killed = new_job("killed"), running = new_job("running");
+  ASSERT_EQ(store->insert(killed, kInputs, 100), InsertOutcome::kInserted);
+  ASSERT_EQ(store->insert(running, kInputs, 100), InsertOutcome::kInserted);
+  const auto first = store->claim("dead-worker", 10);
+  ASSERT_TRUE(first);
+  ASSERT_EQ(first->id, "killed");
+  store->prepare_work(*first);
+  const auto second = store->claim("live-worker", 60000);
+  ASSERT_TRUE(second);
+  store->prepare_work(*second);
+  const fs::path scratch = dir_.path / "scratch";
+  ASSERT_TRUE(fs::exists(scratch / "killed" / "input"));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_EQ(store->reclaim(false, 2).size(), 1u);  // the dead worker's lease lapsed: requeued
+  store->expire(unix_ms_now() - 3600000);
+  EXPECT_FALSE(fs::exists(scratch / "killed"));
+  EXPECT_TRUE(fs::exists(scratch / "running" / "input"));
+  fs::create_directories(scratch / "never-stored");
+  store->expire(unix_ms_now() - 3600000);
+  EXPECT_FALSE(fs::exists(scratch / "never-stored"));
+  EXPECT_TRUE(fs::exists(scratch / "running" / "input"));
+}
+
 // A field of the KEDA postgresql trigger in deploy/k8s/worker-autoscaling.yaml, as committed:
 // its one `NAME: "VALUE"` line. Only a double-quoted scalar without escapes is read; any other
 // form fails here instead of being read wrong.
