@@ -374,6 +374,8 @@ void JobRunner::heartbeat_loop() {
       try {
         bool cancel = false;
         if (!store_.renew(id, worker_name_, lease_ms(), &cancel)) {
+          // The job's end was just recorded (finish_job says so if the lease had lapsed).
+          if (running->ending) continue;
           LogJobScope scope(id);
           spdlog::warn("lease lost; stopping the job");
           running->lost = true;
@@ -453,6 +455,7 @@ void JobRunner::publish_pictures(const std::string& id, const std::vector<LivePi
 void JobRunner::finish_job(const JobRecord& job, const std::shared_ptr<Running>& running,
                            const fs::path& work, const JobOutcome* outcome,
                            const std::optional<JobFailure>& failure) {
+  running->ending = true;
   try {
     if (running->lost) {
       spdlog::warn("job given up: its lease lapsed and it may run elsewhere");

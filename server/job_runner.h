@@ -115,6 +115,7 @@ class JobRunner {
     std::atomic<bool> cancel{false};
     std::atomic<bool> requeue{false};  // canceled by shutdown: back to the queue
     std::atomic<bool> lost{false};     // the lease lapsed; another worker may have the job
+    std::atomic<bool> ending{false};   // finish_job is recording the end: the lease goes with it
     std::string stage;                 // last stage and progress written to the store
     int progress_permille = -1;
     int step = -1, pictures_written = 0;

@@ -16,6 +16,8 @@
 #include <set>
 #include <thread>
 
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 #include <pqxx/pqxx>
 
 #include "proto/error.h"
@@ -366,6 +368,38 @@ TEST_F(PostgresStoreTest, ACancelOnOneReplicaStopsTheJobOnAnotherWithinTwoSecond
   EXPECT_NE(b->changes().count(), seen);  // B heard about it through NOTIFY
   std::printf("canceled on the other replica's worker after %.3f s\n", latency);
   worker.shutdown(milliseconds(0));
+}
+
+// The heartbeat renewing a job while the job's end is being recorded finds it no longer running;
+// that is no lost lease (the soak's workers warned "lease lost" for about one job in five).
+TEST_F(PostgresStoreTest, AJobsEndIsNoLostLease) {
+  constexpr int kJobs = 30;
+  std::ostringstream log;
+  auto previous = spdlog::default_logger();
+  spdlog::set_default_logger(std::make_shared<spdlog::logger>(
+      "test", std::make_shared<spdlog::sinks::ostream_sink_mt>(log)));
+  auto store = open();
+  Metrics metrics;
+  RunnerOptions options;
+  options.exclusive_store = false;
+  options.queue_size = kJobs;
+  options.lease_s = 0.6;  // a renewal every 200 ms, often during a job's last write
+  {
+    JobRunner worker(*store, p3d::testing::fake_job, options, metrics);
+    worker.start();
+    for (int i = 0; i < kJobs; ++i) {
+      JobRecord job = new_job("job-end-" + std::to_string(i));
+      ASSERT_EQ(store->insert(job, kInputs, kJobs), InsertOutcome::kInserted);
+    }
+    EXPECT_TRUE(eventually([&] { return store->count_by_state()["succeeded"] == kJobs; },
+                           milliseconds(60000)));
+    worker.shutdown(milliseconds(0));
+  }
+  spdlog::set_default_logger(previous);
+  for (const JobRecord& job : store->list(std::nullopt, std::nullopt, kJobs, 0)) {
+    EXPECT_EQ(job.attempts, 1) << job.id;
+  }
+  EXPECT_EQ(log.str().find("lease"), std::string::npos) << log.str();
 }
 
 TEST_F(PostgresStoreTest, ChangesAndNewJobsReachEveryStore) {
