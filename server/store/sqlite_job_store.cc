@@ -223,6 +223,12 @@ SqliteJobStore::SqliteJobStore(const fs::path& data_dir) : data_dir_(data_dir) {
   exec(db_, "PRAGMA journal_mode=WAL");
   exec(db_, "PRAGMA synchronous=NORMAL");
   migrate();
+  // A first read opens each reader's WAL file too, so every descriptor they hold is open now.
+  for (size_t i = 0; i < kReaders; ++i) {
+    readers_.push_back(open_database(data_dir_ / "jobs.db", SQLITE_OPEN_READONLY));
+    exec(readers_.back(), "SELECT COUNT(*) FROM jobs");
+  }
+  idle_readers_ = readers_;
   // Folders of submissions that died before their job was stored.
   for (const auto& entry : fs::directory_iterator(data_dir_ / "jobs")) {
     if (!get(entry.path().filename().string())) {
@@ -233,42 +239,36 @@ SqliteJobStore::SqliteJobStore(const fs::path& data_dir) : data_dir_(data_dir) {
 }
 
 SqliteJobStore::~SqliteJobStore() {
-  for (sqlite3* reader : idle_readers_) sqlite3_close(reader);
+  for (sqlite3* reader : readers_) sqlite3_close(reader);
   sqlite3_close(db_);
 }
 
-// Runs fn(connection) on an idle read-only connection, or a new one. A statement on it is its
-// own read transaction, so it sees every write committed before it started.
+// Runs fn(connection) on an idle read-only connection, waiting for one when all are busy. A
+// statement on it is its own read transaction, so it sees every write committed before it
+// started. The pool is fixed: opening readers on demand held two descriptors (database and WAL)
+// per reader a burst had ever needed, and closing the extra ones churned their page caches.
 template <typename Fn>
 auto SqliteJobStore::with_reader(Fn&& fn) {
   sqlite3* reader = nullptr;
   {
-    std::lock_guard<std::mutex> lock(readers_mutex_);
-    if (!idle_readers_.empty()) {
-      reader = idle_readers_.back();
-      idle_readers_.pop_back();
+    std::unique_lock<std::mutex> lock(readers_mutex_);
+    if (idle_readers_.empty()) {
+      peak_waiting_ = std::max(peak_waiting_, ++waiting_);
+      reader_free_.wait(lock, [this] { return !idle_readers_.empty(); });
+      --waiting_;
     }
+    reader = idle_readers_.back();
+    idle_readers_.pop_back();
   }
-  if (!reader) {
-    reader = open_database(data_dir_ / "jobs.db", SQLITE_OPEN_READONLY);
-    std::lock_guard<std::mutex> lock(readers_mutex_);
-    peak_readers_ = std::max(peak_readers_, ++open_readers_);
-  }
-  // A burst of concurrent requests opens a reader each; keeping them all would hold two
-  // descriptors each (database and WAL) for the process's life, so the pool keeps a few.
   struct GiveBack {
     SqliteJobStore& store;
     sqlite3* reader;
     ~GiveBack() {
       {
         std::lock_guard<std::mutex> lock(store.readers_mutex_);
-        if (store.idle_readers_.size() < kMaxIdleReaders) {
-          store.idle_readers_.push_back(reader);
-          return;
-        }
-        --store.open_readers_;
+        store.idle_readers_.push_back(reader);
       }
-      sqlite3_close(reader);
+      store.reader_free_.notify_one();
     }
   } give_back{*this, reader};
   return fn(reader);
@@ -276,7 +276,7 @@ auto SqliteJobStore::with_reader(Fn&& fn) {
 
 SqliteJobStore::ReaderCounts SqliteJobStore::reader_counts() {
   std::lock_guard<std::mutex> lock(readers_mutex_);
-  return {open_readers_, peak_readers_, idle_readers_.size()};
+  return {readers_.size(), idle_readers_.size(), peak_waiting_};
 }
 
 void SqliteJobStore::migrate() {

@@ -2,10 +2,11 @@
 // The embedded store for one machine: job records in SQLite (WAL journal, so every accepted job
 // survives a killed process) and files under <data dir>/jobs/<id>/ (input/, work/, output/).
 // Writes go through one connection serialised by a mutex; reads through read-only connections
-// of their own, one per concurrent reader (a few kept idle), so API reads wait neither on the
+// of their own, a fixed pool, so API reads wait neither on the
 // writer nor on each other. Change notifications stay in the process, which is the only one using
 // the database.
 
+#include <condition_variable>
 #include <filesystem>
 #include <mutex>
 #include <vector>
@@ -58,15 +59,16 @@ class SqliteJobStore final : public JobStore {
 
   int schema_version();
 
-  // The read-only connections: open now (busy or idle), the most open at once so far, idle now.
+  // The read-only connections, all opened with the store: how many, how many are idle now, and
+  // the most reads that waited for one at once so far.
   struct ReaderCounts {
     size_t open = 0;
-    size_t peak = 0;
     size_t idle = 0;
+    size_t peak_waiting = 0;
   };
   ReaderCounts reader_counts();
-  // Idle readers kept for the next requests; more are closed as they finish.
-  static constexpr size_t kMaxIdleReaders = 2;
+  // Reads at once; more wait for a free connection (a read takes well under a millisecond).
+  static constexpr size_t kReaders = 4;
 
  private:
   std::filesystem::path job_dir(const std::string& id) const;
@@ -81,9 +83,11 @@ class SqliteJobStore final : public JobStore {
   // Idle read-only connections. A reader holding the writer's mutex was a lock convoy: with 16
   // HTTP threads on 2 cores, one preempted reader stalled every request behind it.
   std::mutex readers_mutex_;
+  std::condition_variable reader_free_;
+  std::vector<sqlite3*> readers_;
   std::vector<sqlite3*> idle_readers_;
-  size_t open_readers_ = 0;
-  size_t peak_readers_ = 0;
+  size_t waiting_ = 0;
+  size_t peak_waiting_ = 0;
 };
 
 }  // namespace p3d::server

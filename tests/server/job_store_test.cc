@@ -736,17 +736,20 @@ TEST(SqliteStoreTest, ARestartFreesClaimedDeliveries) {
   EXPECT_EQ(freed[0].attempts, 2);
 }
 
-// Concurrent reads open a connection each; once they end, the store keeps only a few (each holds
-// two descriptors for the process's life: the soak's idle descriptor count grew with the busiest
-// moment it had seen).
-TEST(SqliteStoreTest, ABurstOfReadersLeavesAtMostAFewOpen) {
+// More concurrent reads than readers wait for one and open none: the process's descriptors stay
+// as they were (readers opened on demand stayed open, 2 descriptors each, and the soak's idle
+// descriptor count grew with the busiest moment it had seen).
+TEST(SqliteStoreTest, ABurstOfReadersOpensNoConnection) {
   TempDir dir;
   SqliteJobStore store(dir.path);
   JobRecord job = webhook_job("job-read", {"completed"});
   ASSERT_EQ(store.insert(job, kInputs, 8), InsertOutcome::kInserted);
-  // Rounds of 16 readers until one round had more at once than the pool keeps.
-  for (int round = 0; round < 200 && store.reader_counts().peak <= SqliteJobStore::kMaxIdleReaders;
-       ++round) {
+  const auto descriptors = [] {
+    return std::distance(fs::directory_iterator("/proc/self/fd"), fs::directory_iterator());
+  };
+  const auto before = descriptors();
+  // Rounds of 16 readers until one round had more at once than there are readers.
+  for (int round = 0; round < 200 && store.reader_counts().peak_waiting == 0; ++round) {
     std::vector<std::thread> threads;
     for (int t = 0; t < 16; ++t) {
       threads.emplace_back([&] {
@@ -756,10 +759,10 @@ TEST(SqliteStoreTest, ABurstOfReadersLeavesAtMostAFewOpen) {
     for (auto& t : threads) t.join();
   }
   const auto counts = store.reader_counts();
-  ASSERT_GT(counts.peak, SqliteJobStore::kMaxIdleReaders) << "the readers never overlapped";
-  EXPECT_LE(counts.open, SqliteJobStore::kMaxIdleReaders);
-  EXPECT_EQ(counts.open, counts.idle);
-  EXPECT_TRUE(store.get("job-read")) << "a kept reader still reads";
+  ASSERT_GT(counts.peak_waiting, 0u) << "the reads never overlapped";
+  EXPECT_EQ(counts.open, SqliteJobStore::kReaders);
+  EXPECT_EQ(counts.idle, SqliteJobStore::kReaders);
+  EXPECT_EQ(descriptors(), before);
 }
 
 TEST(SqliteStoreTest, AnimationRecordsAndTheirFiles) {
