@@ -231,6 +231,10 @@ rss_kib() {  # rss_kib [PID] (default: the server)
 mib() { awk -v k="$1" 'BEGIN { printf "%.1f", k / 1024 }'; }
 fd_count() { { find "/proc/${1:-$server_pid}/fd" -mindepth 1 -maxdepth 1 2>/dev/null || true; } | wc -l; }
 sql() { psql "$pg_url" -Atqc "$1" 2>/dev/null || true; }  # --distributed: one value or rows
+db_top() {  # --distributed: the database's 8 largest relations and their KiB
+  sql "SELECT string_agg(relname || ' ' || kib, ', ') FROM (SELECT relname,
+       pg_relation_size(oid) / 1024 AS kib FROM pg_class ORDER BY 2 DESC LIMIT 8) AS top"
+}
 store_rows() {  # --distributed: the rows of jobs, their files and webhook deliveries
   sql "SELECT (SELECT count(*) FROM jobs) + (SELECT count(*) FROM job_files) + (SELECT count(*) FROM webhook_deliveries)"
 }
@@ -722,7 +726,7 @@ echo "soak: queue $queue_size, a submission every ${submit_every}s (skipped whil
      ">= $((queue_size - 1))), a burst of $((queue_size + 2)) each minute; params $job_params"
 print_header
 base_fds=$(fd_count) base_data=$(data_kib) base_db=$(db_kib) base_rss=$(rss_kib)
-(( distributed )) && base_api_fds=$(fd_count "${proc_pid[api1]}")
+(( distributed )) && base_api_fds=$(fd_count "${proc_pid[api1]}") base_db_top=$(db_top)
 row 0
 
 submit_loop & loop_pids+=($!)
@@ -878,6 +882,8 @@ else
     while idle_db=$(db_kib); (( idle_db > base_db + db_slack_kib && EPOCHSECONDS < deadline )); do sleep 5; done
     peak_db=$(cut -f 6 "$out/soak.tsv" | sort -n | tail -n 1)
     echo "soak: the database once idle: $idle_db KiB; at the start $base_db KiB, at most $peak_db KiB during the run"
+    echo "soak: its largest relations (KiB) at the start: $base_db_top"
+    echo "soak: and once idle: $(db_top)"
     (( idle_db <= base_db + db_slack_kib )) ||
       failures+=("database ${idle_db} KiB once idle, baseline ${base_db} KiB (+${db_slack_kib} allowed)")
   else
