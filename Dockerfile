@@ -33,11 +33,13 @@ WORKDIR /opt/portrait3d
 
 # Runtime packages only, in their own layer as above; the list and the script are dropped after.
 # dpkg leaves out their documentation (but the copyright files), manual pages and translations:
-# nothing in a service reads them.
+# nothing in a service reads them. Also libdlib-data's models (95 MiB), which libdlib19.1 pulls
+# in: the one the service uses is in assets/, copied and checksummed by the set-up.
 COPY deploy/common.sh deploy/install_packages.sh deploy/runtime-packages.txt deploy/
 RUN printf '%s\n' 'path-exclude=/usr/share/doc/*' 'path-include=/usr/share/doc/*/copyright' \
       'path-exclude=/usr/share/man/*' 'path-exclude=/usr/share/info/*' \
-      'path-exclude=/usr/share/locale/*' >/etc/dpkg/dpkg.cfg.d/portrait3d-excludes \
+      'path-exclude=/usr/share/locale/*' 'path-exclude=/usr/share/dlib/*' \
+      >/etc/dpkg/dpkg.cfg.d/portrait3d-excludes \
  && deploy/install_packages.sh --no-node deploy/runtime-packages.txt \
  && rm -rf deploy /var/lib/apt/lists/*
 

@@ -269,7 +269,13 @@ if [ $no_build -eq 1 ]; then
   build_s="(not built: --no-build)"
   log "image $image: not built (--no-build), created $(podman image inspect --format '{{.Created}}' "$image")"
 else
-  log "building $image from the Dockerfile (podman build --pull=never; about 45 min on 2 cores uncached)"
+  log "building $image from the Dockerfile (podman build --pull=never; about 35 min on 2 cores uncached)"
+  # vfs keeps every step's layer as a whole copy of the root file system (3.4 GB in the build
+  # stage, 1.5 GB in the final one): an uncached build took about 40 GB, and two ran out of room.
+  storage_root=$(podman info --format '{{.Store.GraphRoot}}')
+  free_gb=$(df -P --block-size=1G "$storage_root" | awk 'NR == 2 { print $4 }')
+  (( free_gb >= 45 )) ||
+    log "warning: $free_gb GB free under $storage_root; an uncached build needs about 40 GB (old images: podman image prune)"
   timed build_s build
 fi
 image_bytes=$(podman image inspect --format '{{.Size}}' "$image")

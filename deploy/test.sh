@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
 # The whole test suite from a fresh machine: set-up (with test tools), build, ctest; then the
 # hardening pass: the model-free tests and the fuzz corpora again under ASan + UBSan (clang),
-# and a short run of every fuzz target (PORTRAIT3D_FUZZ_SECONDS each, default 10).
+# and a short run of every fuzz target (PORTRAIT3D_FUZZ_SECONDS each, default 10); last the quick
+# part of the container test (deploy/container_test.sh --quick: the base image, the postgres:15
+# stand-in and its contract, the Compose dry run; about 2 minutes on a fresh machine). Building
+# and running the image takes about 35 minutes and 40 GB of disk: run deploy/container_test.sh
+# by hand for that.
 # Usage: deploy/test.sh [--sanitize] [CTEST ARGS...]
 #   --sanitize  only the sanitizer build and its tests (ctest -L sanitize), no fuzzing
 set -euo pipefail
@@ -36,3 +40,4 @@ fi
 (cd "$P3D_BUILD_DIR" && ctest --output-on-failure --timeout 900 -j "$jobs" "${ctest_args[@]}")
 sanitized_tests
 "$P3D_ROOT/deploy/fuzz.sh" "${PORTRAIT3D_FUZZ_SECONDS:-10}"
+"$P3D_ROOT/deploy/container_test.sh" --quick

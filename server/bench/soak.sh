@@ -38,7 +38,7 @@
 #       DISK_SLACK_KIB        allowed data folder (without jobs.db*) over the baseline (default 64)
 #       DRAIN_S               longest wait for the accepted jobs to end (default 240)
 #       DB_SLACK_KIB          --distributed: allowed database size over the baseline once idle
-#                             (default 4096)
+#                             (default 8192)
 #       KILL_EVERY_S, RESTART_EVERY_S  --distributed: the worker kill's and the API replica
 #                             restart's periods (default 300, 600)
 # Exit status 0 only when every check passes (the verdict line says which failed).
@@ -71,7 +71,7 @@ fd_slack=${FD_SLACK:-2}
 fd_traffic_slack=${FD_TRAFFIC_SLACK:-10}
 disk_slack_kib=${DISK_SLACK_KIB:-64}
 drain_s=${DRAIN_S:-240}
-db_slack_kib=${DB_SLACK_KIB:-4096}
+db_slack_kib=${DB_SLACK_KIB:-8192}
 kill_every_s=${KILL_EVERY_S:-300}
 restart_every_s=${RESTART_EVERY_S:-600}
 max_upload=1048576  # --max-upload-bytes 1M: the whole request may be 2 * 1M + 1M = 3 MiB
@@ -861,9 +861,9 @@ else
   while (( EPOCHSECONDS < deadline )) && server_alive; do
     dirs=$(job_dirs)
     listed=$({ curl -s --max-time 10 "$(api_url)/v1/jobs?limit=100" || true; } | { grep -o '"id":"' || true; } | wc -l)
-    rows=0
+    rows=
     (( distributed )) && rows=$(store_rows)
-    (( dirs == 0 && listed == 0 && rows == 0 )) && break
+    (( dirs == 0 && listed == 0 && ${rows:-0} == 0 )) && break
     if (( EPOCHSECONDS >= next_note )); then
       echo "soak:   $dirs job folders, $listed jobs listed${rows:+, $rows rows in the database}," \
            "$((deadline - EPOCHSECONDS))s left"
@@ -876,7 +876,10 @@ else
   row idle
   if (( distributed )); then
     # Autovacuum frees the deleted rows and gives back the empty pages at a table's end; it
-    # looks every minute (autovacuum_naptime).
+    # looks every minute (autovacuum_naptime). Index pages are kept for reuse, never given back:
+    # the files' TOAST index stays as large as the most files retention held at once (1.8 MiB
+    # after a 3-minute run with 30 s retention; the whole database 4.3 MiB over its start after a
+    # 30-minute one with 120 s, 2026-12-22), so the slack is twice that, not a fixed leak.
     (( rows == 0 )) || failures+=("$rows rows (jobs, files, deliveries) left in the database after retention")
     deadline=$((EPOCHSECONDS + 150))
     while idle_db=$(db_kib); (( idle_db > base_db + db_slack_kib && EPOCHSECONDS < deadline )); do sleep 5; done
