@@ -1,10 +1,10 @@
 #pragma once
 // The embedded store for one machine: job records in SQLite (WAL journal, so every accepted job
 // survives a killed process) and files under <data dir>/jobs/<id>/ (input/, work/, output/).
-// Writes go through one connection serialised by a mutex; reads through read-only connections
-// of their own, a fixed pool, so API reads wait neither on the
-// writer nor on each other. Change notifications stay in the process, which is the only one using
-// the database.
+// Writes go through one connection serialised by a mutex; reads through a fixed pool of
+// read-only connections, so API reads never wait on the writer, and wait on each other only when
+// more than the pool's size run at once. Change notifications stay in the process, which is the
+// only one using the database.
 
 #include <condition_variable>
 #include <filesystem>
