@@ -52,6 +52,9 @@ constexpr std::array<Method, kPortraitCount> kPortraitMethods = {
 // face mask's.
 constexpr double kLandmarkNmeBar = 0.05;
 constexpr double kBustCoverageBar = 1.5;
+// The likeness floor (issue 21): a method's faceres identity at least this share of the
+// geometry-only result's, that is of the photo texture on the same mesh.
+constexpr double kLikenessFloor = 0.9;
 
 const char* const kEvaluationNote =
     "top-1: the own reference among it and the 4 references most similar to it; seconds: "
@@ -374,8 +377,10 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   };
   std::array<PortraitTotals, kPortraitCount> portrait_totals;
   struct Totals {
-    int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0;
+    int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0, above_floor = 0;
     double identity_cos = 0, check_cos = 0, style_distance = 0, seconds = 0;
+    double worst_ratio = 0;  // of identity to the geometry-only result's; 0 before any pair
+    std::string worst_pair;
   };
   std::array<Totals, kMethodCount> totals;
   std::vector<cv::Mat> strips;
@@ -399,6 +404,18 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
         run.record["methods"][kMethods[m].key] = {
             {"identity", identity}, {"identity_check", check}, {"style", style}};
         Totals& t = totals[m];
+        if (m != kGeometryOnly) {
+          const double ratio =
+              identity["similarity"].get<double>() /
+              run.record["methods"][kMethods[kGeometryOnly].key]["identity"]["similarity"]
+                  .get<double>();
+          run.record["methods"][kMethods[m].key]["identity_ratio"] = ratio;
+          t.above_floor += ratio >= kLikenessFloor;
+          if (t.worst_pair.empty() || ratio < t.worst_ratio) {
+            t.worst_ratio = ratio;
+            t.worst_pair = stem(contents[run.content]) + " x " + stem(styles[run.style]);
+          }
+        }
         ++t.n;
         t.identity_cos += identity["similarity"].get<double>();
         t.style_distance -= style["similarity"].get<double>();
@@ -472,6 +489,11 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
                                 {"style_top1", t.style_hits / n},
                                 {"style_distance_mean", t.style_distance / n},
                                 {"seconds", t.seconds}};
+    if (m != kGeometryOnly && t.n > 0) {
+      summary[kMethods[m].key]["identity_above_floor"] = t.above_floor;
+      summary[kMethods[m].key]["identity_ratio_worst"] = t.worst_ratio;
+      summary[kMethods[m].key]["identity_ratio_worst_pair"] = t.worst_pair;
+    }
   }
   json portrait_summary = json::object();
   if (options.with_portrait) {
@@ -511,7 +533,8 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
         {"score_size", scoring::kScoreSize},
         {"choices", kChoices},
         {"landmark_nme_bar", kLandmarkNmeBar},
-        {"bust_coverage_bar", kBustCoverageBar}}},
+        {"bust_coverage_bar", kBustCoverageBar},
+        {"likeness_floor", kLikenessFloor}}},
       {"seed", options.params.seed},
       {"feature_net", texture::resolve_feature_net(options.feature_net)},
       {"descriptors", std::string(scoring::kDescriptorNote) + "; " + kEvaluationNote},
@@ -543,6 +566,18 @@ std::string summary_table(const json& report) {
                   s.at("identity_top1").get<double>(), s.at("identity_check_top1").get<double>(),
                   s.at("style_top1").get<double>(), s.at("style_distance_mean").get<double>(),
                   s.at("seconds").get<double>());
+    table += line;
+  }
+  for (const Method& m : kMethods) {
+    const json& s = report.at("summary").value(m.key, json::object());
+    if (!s.contains("identity_above_floor")) continue;
+    std::snprintf(line, sizeof line,
+                  "%s: identity >= %.2fx the geometry-only result's on %d of %d pairs; worst %.3fx "
+                  "(%s)\n",
+                  m.label, report.at("parameters").at("likeness_floor").get<double>(),
+                  s.at("identity_above_floor").get<int>(), s.at("pairs").get<int>(),
+                  s.at("identity_ratio_worst").get<double>(),
+                  s.at("identity_ratio_worst_pair").get<std::string>().c_str());
     table += line;
   }
   if (!report.value("portrait_summary", json::object()).empty()) {

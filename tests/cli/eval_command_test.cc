@@ -152,6 +152,35 @@ TEST_F(EvalCommand, ScoresEveryPairRecordsFailuresAndDrawsStrips) {
     EXPECT_EQ(s["style_top1"], 1.0);
     EXPECT_GT(s["style_distance_mean"].get<double>(), 0.0);
   }
+  // The likeness floor: each method's identity against the geometry-only result's, per pair,
+  // counted and its worst pair named.
+  EXPECT_FALSE(report["summary"]["geometry_only"].contains("identity_above_floor"));
+  for (const char* method : {"ours", "strotss_2d"}) {
+    const json& s = report["summary"][method];
+    int above = 0;
+    double worst = 1e9;
+    std::string worst_pair;
+    for (const json& pair : report["pairs"]) {
+      if (pair.contains("error")) continue;
+      const double ratio = pair["methods"][method]["identity"]["similarity"].get<double>() /
+                           pair["methods"]["geometry_only"]["identity"]["similarity"].get<double>();
+      EXPECT_DOUBLE_EQ(pair["methods"][method]["identity_ratio"].get<double>(), ratio);
+      above += ratio >= report["parameters"]["likeness_floor"].get<double>();
+      if (ratio < worst) {
+        worst = ratio;
+        worst_pair = pair["content"].get<std::string>();
+      }
+    }
+    EXPECT_EQ(s["identity_above_floor"], above) << method;
+    EXPECT_DOUBLE_EQ(s["identity_ratio_worst"].get<double>(), worst) << method;
+    EXPECT_EQ(s["identity_ratio_worst_pair"].get<std::string>().rfind(
+                  fs::path(worst_pair).stem().string() + " x ", 0),
+              0u)
+        << s.dump();
+  }
+  EXPECT_NE(r.output.find("ours: identity >= 0.90x the geometry-only result's on "),
+            std::string::npos)
+      << r.output;
 
   // The same seed gives the same numbers: one pair again, on its own.
   const fs::path again = root_ / "again";
