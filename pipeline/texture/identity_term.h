@@ -20,16 +20,13 @@ constexpr int64_t kIdentityInput = 224;
 // shared; thread-safe). Throws p3d::Error(kAssetMissing) without the model.
 std::shared_ptr<const FeatureNet> identity_network();
 
-// The Gaussians the term blurs a view's luminance and its chroma (colour less luminance) with
-// before faceres (sigma in pixels of a 256 px view; scaled with the view). Chroma at 1.5 as
-// well brought back speckle on the astronaut x Van Gogh teeth; at 4 and 8 a pair each fell
-// below 0.9 of the photo texture's cosine again (README, "Likeness").
+// The Gaussian the term blurs views with before faceres (sigma in pixels of a 256 px view;
+// scaled with the view).
 constexpr double kIdentityBlur = 1.5;
-constexpr double kIdentityChromaBlur = 2.5;
 
 // image: [1, 3, H, W] RGB in [0, 1], the face filling most of the square as the views frame it.
-// Returns the [1024] descriptor of it with luminance blurred by kIdentityBlur and chroma by
-// kIdentityChromaBlur, differentiable with respect to the image.
+// Returns the [1024] descriptor of its luminance blurred by kIdentityBlur, differentiable with
+// respect to the image.
 torch::Tensor identity_descriptor(const FeatureNet& faceres, const torch::Tensor& image);
 
 // 1 - cos(descriptor(image), target): 0 for the same identity, 1 for unrelated descriptors.

@@ -1,6 +1,5 @@
 // The identity term of the texture loss: faceres on real faces (test photos) and on synthetic
-// images, its gradient against finite differences, and what it ignores (fine colour, finest
-// pixels).
+// images, its gradient against finite differences, and what it ignores (colour, finest pixels).
 
 #include "pipeline/texture/identity_term.h"
 
@@ -72,37 +71,22 @@ TEST(IdentityTerm, ASameFaceIsCloserThanAnotherFace) {
   EXPECT_LT(mirrored, 0.5 * other) << mirrored << " vs " << other;
 }
 
-TEST(IdentityTerm, SeesColourCoarserThanLuminanceAndNotTheFinestPixels) {
+TEST(IdentityTerm, LooksAtLuminanceAboveTheFinestPixels) {
   const auto net = faceres_or_skip();
   if (!net) GTEST_SKIP() << "faceres asset not installed";
   torch::NoGradGuard no_grad;
-  const int size = 256;  // the views' size, at which the blurs are as named
-  const torch::Tensor face = synthetic_face(size, 0);
+  const torch::Tensor face = synthetic_face(128, 0);
   const torch::Tensor target = identity_descriptor(*net, face);
-  const double moved = identity_loss(*net, synthetic_face(size, 4), target).item<double>();
-  // A colour change that keeps every pixel's luminance: the face repainted counts...
+  // A colour change that keeps every pixel's luminance gives the very same descriptor.
   const torch::Tensor chroma = torch::tensor({0.587f * 0.114f, -0.299f * 0.114f, 0.0f})
                                    .view({1, 3, 1, 1});  // zero luminance: 0.299 r + 0.587 g
-  const double repainted = identity_loss(*net, face + chroma * 2.0, target).item<double>();
-  EXPECT_GT(repainted, 0.01 * moved) << repainted << " vs " << moved;
-  // ... and a 4-pixel checkerboard of it much less than the same checkerboard in luminance.
-  const torch::Tensor x = torch::arange(size).view({1, 1, 1, -1});
-  const torch::Tensor y = torch::arange(size).view({1, 1, -1, 1});
-  const auto checker = [&](int64_t period) {
-    const int64_t half = period / 2;
-    return (torch::div(x, half, "floor") + torch::div(y, half, "floor"))
-               .remainder(2)
-               .to(torch::kFloat32) -
-           0.5f;
-  };
-  const double grey_checker =
-      identity_loss(*net, (face + checker(4) * 0.3f).clamp(0, 1), target).item<double>();
-  const double colour_checker =
-      identity_loss(*net, face + checker(4) * chroma * 4.0, target).item<double>();
-  EXPECT_LT(colour_checker, 0.2 * grey_checker) << colour_checker << " vs " << grey_checker;
-  // A one-pixel checkerboard of the amplitude of a real change of the face barely counts.
-  const double fine =
-      identity_loss(*net, (face + checker(2) * 0.3f).clamp(0, 1), target).item<double>();
+  EXPECT_NEAR(identity_loss(*net, face + chroma * 2.0, target).item<double>(), 0.0, 1e-4);
+  // A one-pixel checkerboard of the same amplitude as a real change of the face barely counts.
+  const torch::Tensor x = torch::arange(128).view({1, 1, 1, -1});
+  const torch::Tensor y = torch::arange(128).view({1, 1, -1, 1});
+  const torch::Tensor checker = ((x + y).remainder(2).to(torch::kFloat32) - 0.5f) * 0.3f;
+  const double fine = identity_loss(*net, (face + checker).clamp(0, 1), target).item<double>();
+  const double moved = identity_loss(*net, synthetic_face(128, 4), target).item<double>();
   EXPECT_LT(fine, 0.25 * moved) << fine << " vs " << moved;
 }
 
