@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <utility>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
@@ -72,6 +74,70 @@ cv::Mat colour_steps(const cv::Mat& bgr) {
 
 double coverage_sum(const render::Mesh& mesh, const render::Camera& camera) {
   return cv::sum(render::render(mesh, camera).coverage)[0];
+}
+
+// The outline's vertices moved out onto the region's edge: grid vertices lie up to a cell inside
+// it, so the bust's silhouette was a staircase of grid_step pixels. Each vertex on a boundary
+// edge (one triangle) moves along the outward normal of the blurred region to where it crosses
+// one half, at most a cell; its depth and texture coordinate follow. Returns the mean distance
+// the outline's vertices were inside the edge before (portrait pixels).
+template <typename DepthFn>
+double snap_outline(const std::vector<Eigen::Vector3i>& triangles, const cv::Mat& region, int step,
+                    const DepthFn& depth, std::vector<Eigen::Vector3d>& points,
+                    std::vector<Eigen::Vector2d>& uvs) {
+  std::map<std::pair<int, int>, int> edges;
+  for (const auto& t : triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const int a = t[k], b = t[(k + 1) % 3];
+      ++edges[{std::min(a, b), std::max(a, b)}];
+    }
+  }
+  std::vector<bool> outline(points.size(), false);
+  for (const auto& [edge, count] : edges) {
+    if (count == 1) outline[edge.first] = outline[edge.second] = true;
+  }
+  cv::Mat soft, gx, gy;
+  region.convertTo(soft, CV_32F, 1.0 / 255.0);
+  cv::GaussianBlur(soft, soft, cv::Size(), 1.0);
+  cv::Sobel(soft, gx, CV_32F, 1, 0);
+  cv::Sobel(soft, gy, CV_32F, 0, 1);
+  const int width = region.cols, height = region.rows;
+  const auto sample = [&](const cv::Mat& m, double x, double y) {
+    x = std::clamp(x, 0.0, width - 1.0);
+    y = std::clamp(y, 0.0, height - 1.0);
+    const int x0 = std::min(static_cast<int>(x), width - 2 < 0 ? 0 : width - 2);
+    const int y0 = std::min(static_cast<int>(y), height - 2 < 0 ? 0 : height - 2);
+    const int x1 = std::min(x0 + 1, width - 1), y1 = std::min(y0 + 1, height - 1);
+    const double fx = x - x0, fy = y - y0;
+    return (1 - fy) * ((1 - fx) * m.at<float>(y0, x0) + fx * m.at<float>(y0, x1)) +
+           fy * ((1 - fx) * m.at<float>(y1, x0) + fx * m.at<float>(y1, x1));
+  };
+  double moved = 0;
+  int count = 0;
+  for (size_t v = 0; v < points.size(); ++v) {
+    if (!outline[v]) continue;
+    const double x = points[v].x(), y = points[v].y();
+    Eigen::Vector2d n(-sample(gx, x, y), -sample(gy, x, y));
+    if (n.norm() < 1e-6) continue;  // deep inside or on a thin sliver: no edge direction
+    n.normalize();
+    constexpr double kStepPx = 0.25;
+    double t = -1;
+    for (double s = 0; s <= step; s += kStepPx) {
+      if (sample(soft, x + s * n.x(), y + s * n.y()) < 0.5) {
+        t = std::max(0.0, s - kStepPx / 2);
+        break;
+      }
+    }
+    if (t < 0) continue;  // no edge within a cell (the frame's border)
+    const double nx = std::clamp(x + t * n.x(), 0.0, width - 1.0);
+    const double ny = std::clamp(y + t * n.y(), 0.0, height - 1.0);
+    points[v] = Eigen::Vector3d(
+        nx, ny, depth(static_cast<int>(std::lround(x)), static_cast<int>(std::lround(y))));
+    uvs[v] = Eigen::Vector2d((nx + 0.5) / width, (ny + 0.5) / height);
+    moved += t;
+    ++count;
+  }
+  return count ? moved / count : 0.0;
 }
 
 }  // namespace
@@ -185,6 +251,7 @@ BustResult build_bust(const PortraitResult& portrait, const geometry::GeometryRe
     }
   }
   require(!triangles.empty(), "bust: the person is too small for a mesh");
+  bust.outline_offset_px = snap_outline(triangles, region, step, depth, points, uvs);
   // Vertices that no face uses are left out.
   std::vector<int> used(points.size(), -1);
   for (const auto& t : triangles) {
@@ -262,6 +329,7 @@ nlohmann::json bust_summary(const BustResult& b) {
           {"seam_depth_step_px", b.seam_depth_step},
           {"face_depth_step_px", b.face_depth_step},
           {"rest_depth_step_px", b.rest_depth_step},
+          {"outline_offset_px", b.outline_offset_px},
           {"size_m", b.size_m},
           {"seconds", {{"matte", b.matte_seconds}, {"mesh", b.mesh_seconds}}}};
 }

@@ -35,6 +35,9 @@ struct BustResult {
   // Largest depth jump between neighbouring vertices (grid_step apart, portrait pixels) on the
   // seam, inside the face, and in the rest.
   double seam_depth_step = 0, face_depth_step = 0, rest_depth_step = 0;
+  // How far inside the region's edge the grid left the outline's vertices before they were
+  // moved onto it (mean, portrait pixels).
+  double outline_offset_px = 0;
   double matte_seconds = 0, mesh_seconds = 0;
   double size_m = 0;  // the bust's larger side in model.glb's scale (the face 0.2 m)
 };

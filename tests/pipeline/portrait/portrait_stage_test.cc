@@ -11,6 +11,12 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
+#include <set>
+#include <utility>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
 
 #include "pipeline/core/image_io.h"
 #include "pipeline/face/face_detector.h"
@@ -169,6 +175,36 @@ TEST(PortraitBust, APersonWithHairAndShouldersInOneMeshInTheCanonicalPose) {
   EXPECT_LT(std::hypot(bust_face.x() - model_face.x(), bust_face.y() - model_face.y()),
             0.1 * face_width);
   EXPECT_GT(bust.size_m, 0.2);
+
+  // The outline follows the matte's edge, not the grid's staircase a few pixels inside it: at
+  // the outline's vertices (on edges of one triangle, off the picture's border) the matte is
+  // about one half.
+  std::map<std::pair<int, int>, int> edges;
+  for (Eigen::Index f = 0; f < bust.mesh.faces.rows(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int a = bust.mesh.faces(f, k), b = bust.mesh.faces(f, (k + 1) % 3);
+      ++edges[{std::min(a, b), std::max(a, b)}];
+    }
+  }
+  std::set<int> outline;
+  for (const auto& [edge, count] : edges) {
+    if (count == 1) outline.insert({edge.first, edge.second});
+  }
+  std::vector<float> matte_there;
+  for (const int v : outline) {
+    const float x = static_cast<float>(bust.mesh.uv(v, 0) * portrait.image.cols - 0.5),
+                y = static_cast<float>(bust.mesh.uv(v, 1) * portrait.image.rows - 0.5);
+    if (x < 2 || y < 2 || x > portrait.image.cols - 3 || y > portrait.image.rows - 3) continue;
+    cv::Mat value;
+    cv::getRectSubPix(bust.matte, cv::Size(1, 1), cv::Point2f(x, y), value);
+    matte_there.push_back(value.at<float>(0, 0));
+  }
+  ASSERT_GT(matte_there.size(), 50u);
+  std::nth_element(matte_there.begin(), matte_there.begin() + matte_there.size() / 2,
+                   matte_there.end());
+  EXPECT_NEAR(matte_there[matte_there.size() / 2], 0.5, 0.15);
+  EXPECT_GT(bust.outline_offset_px, 0.5);  // the grid had left them inside
+  EXPECT_LT(bust.outline_offset_px, 4.0);  // by less than a cell
 }
 
 TEST(PortraitBust, NoBustWithoutAWarpOrWithoutAPerson) {
