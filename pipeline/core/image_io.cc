@@ -188,6 +188,13 @@ cv::Mat decode_image(std::string_view bytes, const std::string& label, const Ima
                     " is truncated or corrupt (its JPEG data does not reach the end-of-image "
                     "marker intact)");
   }
+  // imdecode hands the bytes to the first of OpenCV's decoders whose signature they match, so a
+  // WebP that libwebp refuses falls through to the others. GDCM (DICOM) claims "DICM" at byte
+  // 128 and aborts the process on a malformed stream (an assert in the library; fuzz target
+  // `image`). A JPEG or PNG is always claimed by its own decoder first.
+  if (header->type == ImageType::kWebp && bytes.size() >= 132 && bytes.substr(128, 4) == "DICM") {
+    throw Error(ErrorCode::kInvalidImage, label + " is a corrupt WebP image");
+  }
   const cv::Mat buffer(1, int(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
   cv::Mat image;
   try {

@@ -1,5 +1,7 @@
 #include "pipeline/core/image_io.h"
 
+#include <filesystem>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -75,6 +77,17 @@ TEST(ImageIo, RejectsTruncatedAndCorruptData) {
   EXPECT_EQ(code_of(png.substr(0, 40)), ErrorCode::kInvalidImage);
   std::string jpeg = encode(gradient(100, 100), ".jpg");
   EXPECT_EQ(code_of(jpeg.substr(0, 20)), ErrorCode::kInvalidImage);
+}
+
+// Found by fuzz target `image`: a WebP header that libwebp refuses, with "DICM" at byte 128, went
+// on to OpenCV's DICOM decoder, whose library aborts the process on it.
+TEST(ImageIo, AWebpThatFallsThroughToTheDicomDecoderIsRefused) {
+  const std::string data =
+      read_file_bytes(std::filesystem::path(P3D_SOURCE_DIR) / "tests" / "fuzz" / "corpus" /
+                          "image" / "webp_dicom_fallthrough",
+                      "finding");
+  ASSERT_EQ(data.substr(128, 4), "DICM");
+  EXPECT_EQ(code_of(data), ErrorCode::kInvalidImage);
 }
 
 // Found by the soak test: libjpeg decodes a cut or garbled JPEG with a warning (grey where data
