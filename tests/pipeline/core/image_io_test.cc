@@ -84,7 +84,7 @@ TEST(ImageIo, RejectsTruncatedAndCorruptData) {
 TEST(ImageIo, AWebpThatFallsThroughToTheDicomDecoderIsRefused) {
   const std::string data =
       read_file_bytes(std::filesystem::path(P3D_SOURCE_DIR) / "tests" / "fuzz" / "corpus" /
-                          "image" / "webp_dicom_fallthrough",
+                          "image" / "found_webp_dicom_fallthrough",
                       "finding");
   ASSERT_EQ(data.substr(128, 4), "DICM");
   EXPECT_EQ(code_of(data), ErrorCode::kInvalidImage);
