@@ -79,12 +79,11 @@ double coverage_sum(const render::Mesh& mesh, const render::Camera& camera) {
 // The outline's vertices moved out onto the region's edge: grid vertices lie up to a cell inside
 // it, so the bust's silhouette was a staircase of grid_step pixels. Each vertex on a boundary
 // edge (one triangle) moves along the outward normal of the blurred region to where it crosses
-// one half, at most a cell; its depth and texture coordinate follow. Returns the mean distance
-// the outline's vertices were inside the edge before (portrait pixels).
-template <typename DepthFn>
+// one half, at most a cell. Its texture coordinate follows; its depth stays, since the inflated
+// profile drops to the outline's depth within the last pixel and would stand a wall there.
+// Returns the mean distance the outline's vertices were inside the edge (portrait pixels).
 double snap_outline(const std::vector<Eigen::Vector3i>& triangles, const cv::Mat& region, int step,
-                    const DepthFn& depth, std::vector<Eigen::Vector3d>& points,
-                    std::vector<Eigen::Vector2d>& uvs) {
+                    std::vector<Eigen::Vector3d>& points, std::vector<Eigen::Vector2d>& uvs) {
   std::map<std::pair<int, int>, int> edges;
   for (const auto& t : triangles) {
     for (int k = 0; k < 3; ++k) {
@@ -101,17 +100,13 @@ double snap_outline(const std::vector<Eigen::Vector3i>& triangles, const cv::Mat
   cv::GaussianBlur(soft, soft, cv::Size(), 1.0);
   cv::Sobel(soft, gx, CV_32F, 1, 0);
   cv::Sobel(soft, gy, CV_32F, 0, 1);
-  const int width = region.cols, height = region.rows;
-  const auto sample = [&](const cv::Mat& m, double x, double y) {
-    x = std::clamp(x, 0.0, width - 1.0);
-    y = std::clamp(y, 0.0, height - 1.0);
-    const int x0 = std::min(static_cast<int>(x), width - 2 < 0 ? 0 : width - 2);
-    const int y0 = std::min(static_cast<int>(y), height - 2 < 0 ? 0 : height - 2);
-    const int x1 = std::min(x0 + 1, width - 1), y1 = std::min(y0 + 1, height - 1);
-    const double fx = x - x0, fy = y - y0;
-    return (1 - fy) * ((1 - fx) * m.at<float>(y0, x0) + fx * m.at<float>(y0, x1)) +
-           fy * ((1 - fx) * m.at<float>(y1, x0) + fx * m.at<float>(y1, x1));
+  const auto sample = [](const cv::Mat& m, double x, double y) {
+    cv::Mat value;  // bilinear, the border replicated
+    cv::getRectSubPix(m, cv::Size(1, 1), cv::Point2f(static_cast<float>(x), static_cast<float>(y)),
+                      value);
+    return static_cast<double>(value.at<float>(0, 0));
   };
+  const int width = region.cols, height = region.rows;
   double moved = 0;
   int count = 0;
   for (size_t v = 0; v < points.size(); ++v) {
@@ -131,8 +126,8 @@ double snap_outline(const std::vector<Eigen::Vector3i>& triangles, const cv::Mat
     if (t < 0) continue;  // no edge within a cell (the frame's border)
     const double nx = std::clamp(x + t * n.x(), 0.0, width - 1.0);
     const double ny = std::clamp(y + t * n.y(), 0.0, height - 1.0);
-    points[v] = Eigen::Vector3d(
-        nx, ny, depth(static_cast<int>(std::lround(x)), static_cast<int>(std::lround(y))));
+    points[v].x() = nx;
+    points[v].y() = ny;
     uvs[v] = Eigen::Vector2d((nx + 0.5) / width, (ny + 0.5) / height);
     moved += t;
     ++count;
@@ -251,7 +246,7 @@ BustResult build_bust(const PortraitResult& portrait, const geometry::GeometryRe
     }
   }
   require(!triangles.empty(), "bust: the person is too small for a mesh");
-  bust.outline_offset_px = snap_outline(triangles, region, step, depth, points, uvs);
+  bust.outline_offset_px = snap_outline(triangles, region, step, points, uvs);
   // Vertices that no face uses are left out.
   std::vector<int> used(points.size(), -1);
   for (const auto& t : triangles) {
