@@ -610,9 +610,14 @@ TEST_F(ServerTest, HealthReadinessAndMetrics) {
   wait_finished(*client_, id);
   client_->Get("/v1/nowhere");
   client_->Get("/nowhere.js");  // outside the API: a (missing) file of the web app
-  // A request is counted after its response is sent: poll until the 404 shows up.
+  // A request is counted after its response is sent, each on its own server thread: poll until
+  // both 404s show up.
+  const auto both_counted = [](const std::string& body) {
+    return body.find("route=\"web\"") != std::string::npos &&
+           body.find("route=\"other\"") != std::string::npos;
+  };
   auto res = client_->Get("/metrics");
-  for (int i = 0; i < 300 && res && res->body.find("route=\"web\"") == std::string::npos; ++i) {
+  for (int i = 0; i < 300 && res && !both_counted(res->body); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     res = client_->Get("/metrics");
   }
