@@ -16,6 +16,7 @@
 #include "pipeline/face/face_detector.h"
 #include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/geometry/pose_refinement.h"
 #include "pipeline/portrait/portrait_bust.h"
 #include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/reenactment/driving_track.h"
@@ -120,7 +121,11 @@ Driving read_driving(const std::filesystem::path& path, const VideoLimits& limit
 // one an animated model is drawn with (reenactment::with_dark_mouth).
 json animate(const reenactment::Rig& rig, const cv::Mat& animated_texture, const Driving& driving,
              ArtifactWriter& writer, exporter::GlbOptions& glb) {
-  const reenactment::Motion motion = reenactment::build_motion(rig, driving.track);
+  reenactment::Motion motion = reenactment::build_motion(rig, driving.track);
+  const reenactment::TrackedFrame& neutral = driving.track.tracked.at(motion.neutral);
+  const geometry::PoseRefinement look = geometry::refine_head_pose(
+      *face::FaceAnalyzer::shared(), driving.video.frames.at(neutral.index), neutral.mesh);
+  reenactment::add_neutral_missed_yaw(motion, look.pose.yaw_deg - look.initial.yaw_deg);
   glb.targets = motion.targets;
   glb.animations = reenactment::motion_animations(motion);
   // The encoder writes a file: a scratch name beside the artifacts, then published whole.

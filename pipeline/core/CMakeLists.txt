@@ -22,6 +22,7 @@ find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 add_library(p3d_core
   assets.cc
   comma_list.cc
+  correlation.cc
   ${CMAKE_CURRENT_BINARY_DIR}/asset_table.cc
   image_io.cc
   process_setup.cc

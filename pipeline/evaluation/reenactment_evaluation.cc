@@ -7,6 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "pipeline/core/correlation.h"
 #include "pipeline/core/video_io.h"
 #include "pipeline/reenactment/driving_track.h"
 #include "proto/error.h"
@@ -46,31 +47,25 @@ core::Video read_clip(const std::filesystem::path& path) {
 
 }  // namespace
 
-double pearson(const std::vector<double>& a, const std::vector<double>& b) {
-  const size_t n = std::min(a.size(), b.size());
-  if (n < 2) return 0;
-  const double ma = std::accumulate(a.begin(), a.begin() + n, 0.0) / n;
-  const double mb = std::accumulate(b.begin(), b.begin() + n, 0.0) / n;
-  double sab = 0, saa = 0, sbb = 0;
-  for (size_t i = 0; i < n; ++i) {
-    sab += (a[i] - ma) * (b[i] - mb);
-    saa += (a[i] - ma) * (a[i] - ma);
-    sbb += (b[i] - mb) * (b[i] - mb);
-  }
-  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : 0.0;
-}
-
 json compare_faces(const std::vector<cv::Mat>& left, const std::vector<cv::Mat>& right, double fps,
                    bool mirrored) {
   const Series a = measure(left, fps), b = measure(right, fps);
   std::vector<double> mouth_a, mouth_b, eyes_a, eyes_b, yaw_error;
+  double yaw_signed = 0;
+  json series = json::array();  // per frame, so a miss can be looked at (plotted) frame by frame
   for (const auto& [frame, mouth] : a.mouth) {
     if (!b.mouth.count(frame)) continue;
+    const double yaw_b = (mirrored ? -1 : 1) * b.yaw.at(frame);
     mouth_a.push_back(mouth);
     mouth_b.push_back(b.mouth.at(frame));
     eyes_a.push_back(a.eyes.at(frame));
     eyes_b.push_back(b.eyes.at(frame));
-    yaw_error.push_back(std::abs(a.yaw.at(frame) - (mirrored ? -1 : 1) * b.yaw.at(frame)));
+    yaw_error.push_back(std::abs(a.yaw.at(frame) - yaw_b));
+    yaw_signed += yaw_b - a.yaw.at(frame);
+    series.push_back({{"frame", frame},
+                      {"mouth", {mouth, b.mouth.at(frame)}},
+                      {"eyes", {a.eyes.at(frame), b.eyes.at(frame)}},
+                      {"yaw_deg", {a.yaw.at(frame), yaw_b}}});
   }
   if (yaw_error.empty()) {
     throw Error(ErrorCode::kNoFace, "reenactment evaluation: no frame with a face on both sides");
@@ -79,14 +74,16 @@ json compare_faces(const std::vector<cv::Mat>& left, const std::vector<cv::Mat>&
   std::sort(sorted.begin(), sorted.end());
   return {{"frames", left.size()},
           {"frames_compared", yaw_error.size()},
-          {"mouth_r", pearson(mouth_a, mouth_b)},
-          {"eyes_r", pearson(eyes_a, eyes_b)},
+          {"mouth_r", core::pearson(mouth_a, mouth_b)},
+          {"eyes_r", core::pearson(eyes_a, eyes_b)},
           {"yaw_mean_abs_error_deg",
            std::accumulate(yaw_error.begin(), yaw_error.end(), 0.0) / yaw_error.size()},
           {"yaw_p95_abs_error_deg", sorted[static_cast<size_t>(0.95 * (sorted.size() - 1))]},
+          {"yaw_mean_signed_error_deg", yaw_signed / yaw_error.size()},  // right minus left
           {"mouth_range",
            {*std::min_element(mouth_a.begin(), mouth_a.end()),
-            *std::max_element(mouth_a.begin(), mouth_a.end())}}};
+            *std::max_element(mouth_a.begin(), mouth_a.end())}},
+          {"series", series}};
 }
 
 json evaluate_reenactment_clip(const std::filesystem::path& clip) {

@@ -2,7 +2,9 @@
 // `portrait3d eval-reenactment`: does the stylized head follow the driving video? Both halves of
 // a reenactment clip (driving frame left, stylized head right: reenactment_clip.h) are tracked
 // as any video is, and per frame the mouth opening and eye opening (driving_track.h) and the
-// head's yaw are compared: Pearson r of each opening, and the yaw's mean absolute difference.
+// head's yaw are compared: Pearson r of each opening, and the yaw's mean absolute difference
+// (and its signed mean, right minus left: a constant offset shows there). `series` lists the
+// frames' values, left and right.
 // The measure's own ceiling: a video beside its mirror image. Torch-free interface.
 
 #include <filesystem>
@@ -13,9 +15,6 @@
 #include <opencv2/core.hpp>
 
 namespace p3d::evaluation {
-
-// Pearson correlation of two series of the same length (0 when either is constant).
-double pearson(const std::vector<double>& a, const std::vector<double>& b);
 
 // Tracks both sequences and compares them frame by frame. `mirrored`: the right side is the
 // left's mirror image, so its yaw is compared negated.

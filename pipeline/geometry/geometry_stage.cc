@@ -13,6 +13,7 @@
 #include "pipeline/geometry/laplacian_deformer.h"
 #include "pipeline/geometry/pose_refinement.h"
 #include "pipeline/translation/landmark_translator.h"
+#include "pipeline/translation/mouth_order.h"
 #include "proto/error.h"
 
 namespace p3d::geometry {
@@ -157,6 +158,7 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
           t->translate(result.content.frontal, result.style.frontal, options.scale);
       result.translation = "network";
     }
+    result.mouth_order = translation::keep_mouth_order(result.translated_frontal);
     result.translated =
         face::unfrontalize_displacement(result.content.landmarks, result.content.frontal,
                                         result.translated_frontal, result.content.turn);
@@ -247,7 +249,10 @@ nlohmann::json geometry_summary(const GeometryResult& r) {
       {"translated",
        {{"landmarks", r.translated},
         {"frontal_landmarks", r.translated_frontal},
-        {"method", r.translation}}},
+        {"method", r.translation},
+        {"mouth_order",
+         {{"crossed_px", r.mouth_order.crossed_px},
+          {"moved_points", r.mouth_order.moved_points}}}}},
       {"mesh",
        {{"vertices", r.mesh.vertices.rows()},
         {"faces", r.mesh.faces.rows()},

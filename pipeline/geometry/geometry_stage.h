@@ -18,6 +18,7 @@
 #include "pipeline/geometry/face_deformation.h"
 #include "pipeline/geometry/rim_fill.h"
 #include "pipeline/render/mesh.h"
+#include "pipeline/translation/mouth_order.h"
 #include "proto/job.h"
 
 namespace p3d::geometry {
@@ -65,11 +66,12 @@ struct StepTime {
 // artwork's turn nor the photo's reaches the result.
 struct GeometryResult {
   FaceFound content, style;
-  Landmarks68 translated_frontal;       // l_z, canonical frame: translation of the frontal sets
-  Landmarks68 translated;               // l_z turned back into the photo (for overlays)
-  std::string translation;              // "network" or "linear"
-  render::Mesh content_mesh;            // the photo's dense face mesh, photo frame (mesh.h)
-  render::Mesh content_mesh_canonical;  // the same mesh in the canonical frame
+  Landmarks68 translated_frontal;  // l_z, canonical frame: translation of the frontal sets
+  Landmarks68 translated;          // l_z turned back into the photo (for overlays)
+  std::string translation;         // "network" or "linear"
+  translation::MouthOrderReport mouth_order;  // inner lips the translation crossed, uncrossed
+  render::Mesh content_mesh;                  // the photo's dense face mesh, photo frame (mesh.h)
+  render::Mesh content_mesh_canonical;        // the same mesh in the canonical frame
   render::Mesh
       mesh;  // content_mesh_canonical deformed towards l_z (same faces and UVs): the result
   LandmarkVertices landmark_vertices{};  // vertex of each landmark (jaw on the silhouette)

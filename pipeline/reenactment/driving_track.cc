@@ -66,6 +66,7 @@ DrivingTrack track_driving_video(const core::Video& video, const TrackProgressFn
     tracked.index = i;
     tracked.pose = face::estimate_head_pose(mesh);
     tracked.shape = canonical_shape(mesh, tracked.pose);
+    tracked.mesh = std::move(mesh);
     track.tracked.push_back(std::move(tracked));
   }
   if (track.tracked.empty()) {

@@ -16,6 +16,7 @@ struct TrackedFrame {
   int index = 0;        // frame of the video
   face::HeadPose pose;  // of the face in that frame
   face::Mesh468 shape;  // the mesh frontalised, centred and in canonical centimetres
+  face::Mesh468 mesh;   // the mesh as tracked, in the frame's pixels
 };
 
 struct DrivingTrack {

@@ -4,9 +4,11 @@
 #include <cmath>
 #include <map>
 #include <mutex>
+#include <numeric>
 
 #include <Eigen/SVD>
 
+#include "pipeline/core/correlation.h"
 #include "pipeline/geometry/face_topology.h"
 #include "proto/error.h"
 
@@ -122,9 +124,12 @@ json Motion::summary() const {
   json names = json::array();
   for (const auto& t : targets) names.push_back(t.name);
   return {{"tracked_frames", frames.size()},
+          {"neutral_missed_yaw_deg", neutral_missed_yaw_deg},
           {"basis_size", basis_size},
           {"morph_targets", names},
           {"residual_energy_curve", residual_curve},
+          {"opening_error", {{"mouth", opening_errors[0]}, {"eyes", opening_errors[1]}}},
+          {"mesh_follow_r", {{"mouth", mesh_follow_r[0]}, {"eyes", mesh_follow_r[1]}}},
           {"residual_rms_px", residual_rms_px}};
 }
 
@@ -222,6 +227,39 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     ++k;
   }
   k = std::max(k, total > 0 ? 1 : 0);
+  // Blinks and small mouth movements carry little of the motion's energy, so the energy rule
+  // alone can drop them (a shared clip's eyes then followed the driver with r 0.62). The basis
+  // grows on until it keeps the variation of both openings the clip is judged by.
+  const auto variation = [&](const std::vector<double>& series) {
+    const double mean = std::accumulate(series.begin(), series.end(), 0.0) / t_count;
+    double sum = 0;
+    for (double x : series) sum += (x - mean) * (x - mean);
+    return sum;
+  };
+  const double mouth_variation = variation(mouth), eyes_variation = variation(eyes);
+  const auto opening_errors = [&](int rank) {
+    const Eigen::MatrixXd kept_motion = svd.matrixU().leftCols(rank) *
+                                        sigma.head(rank).asDiagonal() *
+                                        svd.matrixV().leftCols(rank).transpose();
+    double mouth_miss = 0, eyes_miss = 0;
+    for (int t = 0; t < t_count; ++t) {
+      face::Mesh468 m = shape_of(neutral);
+      for (int i = 0; i < kPoints; ++i) {
+        for (int a = 0; a < 3; ++a) m[i][a] += kept_motion(t, 3 * i + a) / rig.pixels_per_cm;
+      }
+      mouth_miss += std::pow(mouth_opening(m) - mouth[t], 2);
+      eyes_miss += std::pow(eye_opening(m) - eyes[t], 2);
+    }
+    return std::array<double, 2>{
+        mouth_variation > 0 ? std::sqrt(mouth_miss / mouth_variation) : 0.0,
+        eyes_variation > 0 ? std::sqrt(eyes_miss / eyes_variation) : 0.0};
+  };
+  const int max_rank = std::min<int>(options.max_basis, sigma.size());
+  motion.opening_errors = k > 0 ? opening_errors(k) : std::array<double, 2>{0, 0};
+  while (k < max_rank &&
+         std::max(motion.opening_errors[0], motion.opening_errors[1]) > options.opening_error) {
+    motion.opening_errors = opening_errors(++k);
+  }
   const Eigen::VectorXd stretch = local_stretch(rig);
   Eigen::MatrixXd weights = svd.matrixU().leftCols(k) * sigma.head(k).asDiagonal();
   Eigen::MatrixXd basis = svd.matrixV().leftCols(k);
@@ -249,7 +287,29 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     for (int i = 0; i < k; ++i) w[i] = weights(t, i);
     motion.weights.push_back(std::move(w));
   }
+  // How the stylized mesh's own openings follow the video's, before it is drawn: the most a
+  // clip of it can show.
+  std::vector<double> mesh_mouth, mesh_eyes;
+  for (int t = 0; t < t_count; ++t) {
+    const render::Vertices v = frame_vertices(rig, motion, t);
+    face::Mesh468 m(kPoints);
+    for (int i = 0; i < kPoints; ++i) m[i] = {v(i, 0), v(i, 1), v(i, 2)};
+    mesh_mouth.push_back(mouth_opening(m));
+    mesh_eyes.push_back(eye_opening(m));
+  }
+  motion.mesh_follow_r = {core::pearson(mouth, mesh_mouth), core::pearson(eyes, mesh_eyes)};
   return motion;
+}
+
+void add_neutral_missed_yaw(Motion& motion, double missed_yaw_deg) {
+  for (Eigen::Quaterniond& q : motion.rotations) {
+    face::HeadPose p;
+    p.rotation = q.toRotationMatrix();
+    face::set_angles(p);
+    q = Eigen::Quaterniond(
+        face::head_rotation(p.yaw_deg + missed_yaw_deg, p.pitch_deg, p.roll_deg));
+  }
+  motion.neutral_missed_yaw_deg += missed_yaw_deg;
 }
 
 render::Vertices frame_vertices(const Rig& rig, const Motion& motion, size_t frame) {

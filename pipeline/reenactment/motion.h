@@ -6,6 +6,7 @@
 // weights per frame; the head's rotation per frame rides beside them. Two named expressions
 // taken from the video (mouth open, eyes closed) are added for editing. Torch-free.
 
+#include <array>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -35,24 +36,39 @@ Rig rig_from_json(const nlohmann::json& json);
 struct MotionOptions {
   int max_basis = 24;             // morph targets of the motion basis at most
   double residual_energy = 0.01;  // the basis grows until this share of the motion is left
-  int smoothing_radius = 1;       // frames each side averaged against tracking jitter
+  // ... and on until the mouth and eye openings (driving_track.h) it reproduces miss the
+  // video's by at most this RMS share of their variation over the clip.
+  double opening_error = 0.15;
+  int smoothing_radius = 1;  // frames each side averaged against tracking jitter
 };
 
 struct Motion {
   // The basis (motion_1 ... motion_K), then the named expressions.
   std::vector<exporter::MorphTarget> targets;
   int basis_size = 0;
-  int neutral = 0;            // the tracked frame the displacements start from (weights 0)
-  std::vector<double> times;  // seconds, one per tracked frame
-  std::vector<int> frames;    // video frame of each
+  int neutral = 0;                    // the tracked frame the displacements start from (weights 0)
+  double neutral_missed_yaw_deg = 0;  // added to every yaw (add_neutral_missed_yaw)
+  std::vector<double> times;          // seconds, one per tracked frame
+  std::vector<int> frames;            // video frame of each
   std::vector<std::vector<double>> weights;   // per tracked frame, one per target
   std::vector<Eigen::Quaterniond> rotations;  // per tracked frame: the head's turn (image frame)
   std::vector<double> residual_curve;         // share of the motion left after 0, 1, ... components
-  double residual_rms_px = 0;  // RMS over frames and vertices of what the basis misses
+  double residual_rms_px = 0;              // RMS over frames and vertices of what the basis misses
+  std::array<double, 2> opening_errors{};  // mouth and eyes: RMS miss over their variation
+  // Pearson r of the video's mouth and eye openings and the stylized mesh's at each frame.
+  std::array<double, 2> mesh_follow_r{};
   nlohmann::json summary() const;
 };
 
 Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptions& options = {});
+
+// The face mesh reads a turned head as turned less than it is (geometry/pose_refinement.h), and
+// a frontalised shape keeps the part of the turn it missed. Every displacement from the neutral
+// shape therefore also turns the head back by the neutral frame's missed part: a constant
+// offset of the reenacted head's yaw (-3.5 degrees on a shared clip whose neutral frame is
+// turned 12). `missed_yaw_deg`, the neutral frame's refined yaw minus the face mesh's, is added
+// to every frame's yaw to undo it.
+void add_neutral_missed_yaw(Motion& motion, double missed_yaw_deg);
 
 // The stylized mesh's vertices at a tracked frame (before the head's turn).
 render::Vertices frame_vertices(const Rig& rig, const Motion& motion, size_t frame);

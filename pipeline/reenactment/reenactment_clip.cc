@@ -24,7 +24,9 @@ cv::Mat with_dark_mouth(const cv::Mat& texture) {
       polygon.emplace_back(static_cast<int>(std::lround(topology.uv(v, 0) * texture.cols)),
                            static_cast<int>(std::lround(topology.uv(v, 1) * texture.rows)));
     }
-    cv::fillConvexPoly(out, polygon, cv::Scalar(35, 25, 60), cv::LINE_AA);  // dark red, BGR
+    // Near black, as a mouth's inside in shadow: the face mesh read the dark red used before
+    // as less open (mouth r 0.71 against 0.83 on a shared clip).
+    cv::fillConvexPoly(out, polygon, cv::Scalar::all(10), cv::LINE_AA);
   }
   return out;
 }

@@ -3,6 +3,7 @@ add_library(p3d_translation
   landmark_data.cc
   landmark_translator.cc
   model_files.cc
+  mouth_order.cc
   network.cc
   statistics.cc
   trainer.cc

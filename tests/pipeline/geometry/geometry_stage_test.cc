@@ -54,6 +54,15 @@ TEST(GeometryStageTest, PhotoAndArtworkGiveADeformedTexturedMesh) {
   EXPECT_LT(error / 51 / eyes, 0.1);
   EXPECT_EQ(r.texture.size(), cv::Size(256, 256));
   EXPECT_GT(r.texture_photo_fraction, 0.5);
+  // The translation pushed this pair's inner lips past each other; the deformed mesh keeps them
+  // in order (upper above lower, y down), column by column across the mouth.
+  EXPECT_GT(r.mouth_order.crossed_px, 1.0);
+  for (const auto& [upper, lower] : {std::pair{61, 67}, {62, 66}, {63, 65}}) {
+    EXPECT_GT(r.mesh.vertices(r.landmark_vertices[lower], 1) -
+                  r.mesh.vertices(r.landmark_vertices[upper], 1),
+              -0.5)
+        << upper << "-" << lower;
+  }
   // k = 0 keeps the photo's landmarks and so the mesh (in the canonical frame).
   options.scale = 0;
   const GeometryResult none = run_geometry(content, style, options);

@@ -86,6 +86,44 @@ TEST(MotionTest, AFewTargetsCarryTheMotionAndTheWeightsFollowIt) {
   EXPECT_EQ(animations[1].weights.back(), (std::vector<double>{0, 1}));
 }
 
+TEST(MotionTest, ABlinkWithTooLittleEnergyForTheEnergyRuleKeepsItsTarget) {
+  // The mouth opens and closes over the clip; the eyes blink once, moving two points by 1 mm:
+  // far less than 1 % of the motion's energy.
+  std::vector<double> opening;
+  for (int t = 0; t < 40; ++t) opening.push_back(0.5 - 0.5 * std::cos(0.4 * t));
+  DrivingTrack track = synthetic_track(opening);
+  for (int t = 18; t < 22; ++t) {
+    for (int lid : {159, 386}) track.tracked[t].shape[lid][1] += 0.1;  // y down: the lid closes
+  }
+  MotionOptions options;
+  options.smoothing_radius = 0;
+  const Motion motion = build_motion(dome_rig(), track, options);
+  EXPECT_LT(motion.residual_curve.at(1), options.residual_energy);  // one component by energy
+  EXPECT_EQ(motion.basis_size, 2);                                  // and one for the blink
+  EXPECT_LE(motion.opening_errors[1], options.opening_error);
+  EXPECT_GT(motion.mesh_follow_r[0], 0.99);  // the stylized mesh opens and blinks with the video
+  EXPECT_GT(motion.mesh_follow_r[1], 0.99);
+}
+
+TEST(MotionTest, TheNeutralFramesMissedYawTurnsEveryFrame) {
+  std::vector<double> opening(12, 0.0);
+  opening[5] = 1;
+  Motion motion = build_motion(dome_rig(), synthetic_track(opening));
+  const std::vector<Eigen::Quaterniond> before = motion.rotations;
+  add_neutral_missed_yaw(motion, 3.5);
+  EXPECT_EQ(motion.summary()["neutral_missed_yaw_deg"], 3.5);
+  for (size_t t = 0; t < before.size(); ++t) {
+    face::HeadPose was, now;
+    was.rotation = before[t].toRotationMatrix();
+    now.rotation = motion.rotations[t].toRotationMatrix();
+    face::set_angles(was);
+    face::set_angles(now);
+    EXPECT_NEAR(now.yaw_deg - was.yaw_deg, 3.5, 1e-9) << t;
+    EXPECT_NEAR(now.pitch_deg, was.pitch_deg, 1e-9);
+    EXPECT_NEAR(now.roll_deg, was.roll_deg, 1e-9);
+  }
+}
+
 TEST(MotionTest, AStillFaceHasNoNamedExpressions) {
   const Motion motion = build_motion(dome_rig(), synthetic_track(std::vector<double>(10, 0.0)));
   EXPECT_LT(motion.residual_rms_px, 1e-9);
