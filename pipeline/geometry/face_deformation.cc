@@ -5,6 +5,7 @@
 #include <set>
 #include <string>
 
+#include "pipeline/render/mesh.h"
 #include "proto/error.h"
 
 namespace p3d::geometry {
@@ -34,7 +35,7 @@ LandmarkVertices landmark_vertices(const render::Mesh& dense,
   const auto n = static_cast<int>(dense.vertices.rows());
   const render::Vertices normals = render::vertex_normals(dense);
   std::vector<char> outline(n, 0);
-  for (int v : boundary_vertices(dense.faces, n)) outline[v] = 1;
+  for (int v : render::boundary_vertices(dense.faces, n)) outline[v] = 1;
   for (int v = 0; v < n; ++v) {
     if (std::abs(normals(v, 2)) < 0.35) outline[v] = 1;
   }

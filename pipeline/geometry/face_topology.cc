@@ -261,23 +261,4 @@ render::Mesh dense_face_mesh(const Subdivision& subdivision, const render::TexCo
   return mesh;
 }
 
-std::vector<int> boundary_vertices(const render::Faces& faces, int vertex_count) {
-  std::map<std::pair<int, int>, int> edge_count;
-  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
-    for (int k = 0; k < 3; ++k) {
-      const int a = faces(f, k), b = faces(f, (k + 1) % 3);
-      ++edge_count[{std::min(a, b), std::max(a, b)}];
-    }
-  }
-  std::vector<char> on_boundary(vertex_count, 0);
-  for (const auto& [key, count] : edge_count) {
-    if (count == 1) on_boundary[key.first] = on_boundary[key.second] = 1;
-  }
-  std::vector<int> out;
-  for (int v = 0; v < vertex_count; ++v) {
-    if (on_boundary[v]) out.push_back(v);
-  }
-  return out;
-}
-
 }  // namespace p3d::geometry

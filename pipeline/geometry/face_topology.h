@@ -45,7 +45,4 @@ Subdivision subdivide(const render::Faces& faces, int coarse_vertices, int round
 render::Mesh dense_face_mesh(const Subdivision& subdivision, const render::TexCoords& coarse_uv,
                              const render::Vertices& points);
 
-// Vertices on the mesh's open boundary, each once.
-std::vector<int> boundary_vertices(const render::Faces& faces, int vertex_count);
-
 }  // namespace p3d::geometry

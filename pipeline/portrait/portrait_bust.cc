@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <map>
 #include <utility>
 #include <vector>
 
@@ -13,6 +12,7 @@
 #include "pipeline/core/timing.h"
 #include "pipeline/matting/person_matte.h"
 #include "pipeline/render/camera.h"
+#include "pipeline/render/mesh.h"
 #include "pipeline/render/rasterizer.h"
 #include "proto/error.h"
 
@@ -84,16 +84,13 @@ double coverage_sum(const render::Mesh& mesh, const render::Camera& camera) {
 // Returns the mean distance the outline's vertices were inside the edge (portrait pixels).
 double snap_outline(const std::vector<Eigen::Vector3i>& triangles, const cv::Mat& region, int step,
                     std::vector<Eigen::Vector3d>& points, std::vector<Eigen::Vector2d>& uvs) {
-  std::map<std::pair<int, int>, int> edges;
-  for (const auto& t : triangles) {
-    for (int k = 0; k < 3; ++k) {
-      const int a = t[k], b = t[(k + 1) % 3];
-      ++edges[{std::min(a, b), std::max(a, b)}];
-    }
+  render::Faces faces(static_cast<Eigen::Index>(triangles.size()), 3);
+  for (size_t f = 0; f < triangles.size(); ++f) {
+    faces.row(static_cast<Eigen::Index>(f)) = triangles[f].transpose();
   }
   std::vector<bool> outline(points.size(), false);
-  for (const auto& [edge, count] : edges) {
-    if (count == 1) outline[edge.first] = outline[edge.second] = true;
+  for (const int v : render::boundary_vertices(faces, static_cast<Eigen::Index>(points.size()))) {
+    outline[v] = true;
   }
   cv::Mat soft, gx, gy;
   region.convertTo(soft, CV_32F, 1.0 / 255.0);

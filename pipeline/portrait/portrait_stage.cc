@@ -11,6 +11,7 @@
 #include "pipeline/core/timing.h"
 #include "pipeline/face/face_detector.h"
 #include "pipeline/render/camera.h"
+#include "pipeline/render/mesh.h"
 #include "pipeline/render/rasterizer.h"
 #include "pipeline/scoring/descriptors.h"
 #include "proto/error.h"
@@ -33,25 +34,17 @@ void require(bool ok, const std::string& message) {
 // mesh has no other loop today; one around an eye or the mouth opening would put lids or lips,
 // close together and moving apart, among the control points and fold the warp.
 std::vector<int> rim_vertices(const render::Faces& faces, Eigen::Index vertex_count) {
-  std::map<std::pair<int, int>, int> edges;
-  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
-    for (int k = 0; k < 3; ++k) {
-      const int a = faces(f, k), b = faces(f, (k + 1) % 3);
-      ++edges[{std::min(a, b), std::max(a, b)}];
-    }
-  }
   // Loops as the components of the boundary edges' graph (union-find).
   std::vector<int> parent(static_cast<size_t>(vertex_count), -1);
   const auto root = [&](int v) {
     while (parent[v] != v) v = parent[v] = parent[parent[v]];
     return v;
   };
-  for (const auto& [edge, count] : edges) {
-    if (count != 1) continue;
-    for (const int v : {edge.first, edge.second}) {
+  for (const auto& [a, b] : render::boundary_edges(faces)) {
+    for (const int v : {a, b}) {
       if (parent[v] < 0) parent[v] = v;
     }
-    parent[root(edge.first)] = root(edge.second);
+    parent[root(a)] = root(b);
   }
   std::map<int, std::vector<int>> loops;
   for (Eigen::Index v = 0; v < vertex_count; ++v) {

@@ -1,5 +1,7 @@
 #include "pipeline/render/mesh.h"
 
+#include <algorithm>
+#include <map>
 #include <string>
 
 #include <Eigen/Geometry>
@@ -63,6 +65,31 @@ Vertices vertex_normals(const Mesh& mesh) {
   }
   normalize_rows(normals);
   return normals;
+}
+
+std::vector<std::array<int, 2>> boundary_edges(const Faces& faces) {
+  std::map<std::array<int, 2>, int> count;
+  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int a = faces(f, k), b = faces(f, (k + 1) % 3);
+      ++count[{std::min(a, b), std::max(a, b)}];
+    }
+  }
+  std::vector<std::array<int, 2>> edges;
+  for (const auto& [edge, n] : count) {
+    if (n == 1) edges.push_back(edge);
+  }
+  return edges;
+}
+
+std::vector<int> boundary_vertices(const Faces& faces, Eigen::Index vertex_count) {
+  std::vector<char> on_boundary(static_cast<size_t>(vertex_count), 0);
+  for (const auto& [a, b] : boundary_edges(faces)) on_boundary.at(a) = on_boundary.at(b) = 1;
+  std::vector<int> out;
+  for (Eigen::Index v = 0; v < vertex_count; ++v) {
+    if (on_boundary[v]) out.push_back(static_cast<int>(v));
+  }
+  return out;
 }
 
 }  // namespace p3d::render

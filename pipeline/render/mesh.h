@@ -3,6 +3,9 @@
 // z away from the camera (smaller z is closer), so the frame is right-handed. Faces wind so
 // that cross(b - a, c - a) points towards the camera (-z) for surfaces facing it.
 
+#include <array>
+#include <vector>
+
 #include <Eigen/Core>
 
 namespace p3d::render {
@@ -26,5 +29,12 @@ Vertices face_normals(const Mesh& mesh);
 
 // Area-weighted vertex normals (N x 3), unit length; zero for isolated vertices.
 Vertices vertex_normals(const Mesh& mesh);
+
+// The edges only one face has (the mesh's open boundary), each as (lower, higher) vertex index,
+// in increasing order.
+std::vector<std::array<int, 2>> boundary_edges(const Faces& faces);
+
+// The vertices on those edges, each once, in increasing order; indices below `vertex_count`.
+std::vector<int> boundary_vertices(const Faces& faces, Eigen::Index vertex_count);
 
 }  // namespace p3d::render

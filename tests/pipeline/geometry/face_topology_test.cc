@@ -41,8 +41,8 @@ TEST(SubdivisionTest, TwoRoundsGiveADenseMeshWithTheSameLayout) {
   EXPECT_NEAR((flat_dense.vertices.col(2).array() - 3.0).abs().maxCoeff(), 0.0, 1e-9);
   // One open surface facing the camera: the 36-vertex face outline is its only boundary (the
   // mouth is closed), and it grows with the edges.
-  EXPECT_EQ(boundary_vertices(t.faces, kFaceMeshPoints).size(), 36u);
-  EXPECT_EQ(boundary_vertices(dense.faces, static_cast<int>(dense.vertices.rows())).size(), 144u);
+  EXPECT_EQ(render::boundary_vertices(t.faces, kFaceMeshPoints).size(), 36u);
+  EXPECT_EQ(render::boundary_vertices(dense.faces, dense.vertices.rows()).size(), 144u);
   const render::Vertices n = render::face_normals(dense);
   EXPECT_EQ((n.col(2).array() < 0).count(), n.rows());
   EXPECT_THROW(dense_face_mesh(s, t.uv, flat.topRows(10)), Error);

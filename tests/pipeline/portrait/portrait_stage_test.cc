@@ -11,15 +11,13 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <map>
-#include <set>
-#include <utility>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
 
 #include "pipeline/core/image_io.h"
 #include "pipeline/face/face_detector.h"
+#include "pipeline/render/mesh.h"
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
 
@@ -179,17 +177,8 @@ TEST(PortraitBust, APersonWithHairAndShouldersInOneMeshInTheCanonicalPose) {
   // The outline follows the matte's edge, not the grid's staircase a few pixels inside it: at
   // the outline's vertices (on edges of one triangle, off the picture's border) the matte is
   // about one half.
-  std::map<std::pair<int, int>, int> edges;
-  for (Eigen::Index f = 0; f < bust.mesh.faces.rows(); ++f) {
-    for (int k = 0; k < 3; ++k) {
-      const int a = bust.mesh.faces(f, k), b = bust.mesh.faces(f, (k + 1) % 3);
-      ++edges[{std::min(a, b), std::max(a, b)}];
-    }
-  }
-  std::set<int> outline;
-  for (const auto& [edge, count] : edges) {
-    if (count == 1) outline.insert({edge.first, edge.second});
-  }
+  const std::vector<int> outline =
+      render::boundary_vertices(bust.mesh.faces, bust.mesh.vertices.rows());
   std::vector<float> matte_there;
   for (const int v : outline) {
     const float x = static_cast<float>(bust.mesh.uv(v, 0) * portrait.image.cols - 0.5),
