@@ -237,13 +237,16 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     return sum;
   };
   const double mouth_variation = variation(mouth), eyes_variation = variation(eyes);
-  const auto opening_errors = [&](int rank) {
-    const Eigen::MatrixXd kept_motion = svd.matrixU().leftCols(rank) *
-                                        sigma.head(rank).asDiagonal() *
-                                        svd.matrixV().leftCols(rank).transpose();
+  // The motion the first k components keep, grown one component at a time.
+  Eigen::MatrixXd kept_motion = Eigen::MatrixXd::Zero(t_count, 3 * kPoints);
+  const auto keep_component = [&](int i) {
+    kept_motion += sigma(i) * svd.matrixU().col(i) * svd.matrixV().col(i).transpose();
+  };
+  const face::Mesh468 neutral_shape = shape_of(neutral);
+  const auto opening_errors = [&] {
     double mouth_miss = 0, eyes_miss = 0;
     for (int t = 0; t < t_count; ++t) {
-      face::Mesh468 m = shape_of(neutral);
+      face::Mesh468 m = neutral_shape;
       for (int i = 0; i < kPoints; ++i) {
         for (int a = 0; a < 3; ++a) m[i][a] += kept_motion(t, 3 * i + a) / rig.pixels_per_cm;
       }
@@ -255,10 +258,12 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
         eyes_variation > 0 ? std::sqrt(eyes_miss / eyes_variation) : 0.0};
   };
   const int max_rank = std::min<int>(options.max_basis, sigma.size());
-  motion.opening_errors = k > 0 ? opening_errors(k) : std::array<double, 2>{0, 0};
+  for (int i = 0; i < k; ++i) keep_component(i);
+  motion.opening_errors = k > 0 ? opening_errors() : std::array<double, 2>{0, 0};
   while (k < max_rank &&
          std::max(motion.opening_errors[0], motion.opening_errors[1]) > options.opening_error) {
-    motion.opening_errors = opening_errors(++k);
+    keep_component(k++);
+    motion.opening_errors = opening_errors();
   }
   const Eigen::VectorXd stretch = local_stretch(rig);
   Eigen::MatrixXd weights = svd.matrixU().leftCols(k) * sigma.head(k).asDiagonal();
