@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <numeric>
 
 #include <Eigen/SVD>
+#include <Eigen/SparseLU>
 
 #include "pipeline/core/correlation.h"
 #include "pipeline/geometry/face_topology.h"
@@ -18,16 +20,35 @@ namespace {
 using nlohmann::json;
 constexpr int kPoints = geometry::kFaceMeshPoints;
 
-const geometry::Subdivision& subdivision(int rounds) {
+// The subdivision of the face mesh, and the factorised rows of its 468 original vertices.
+// Loop subdivision moves each original vertex towards its neighbours, and the eyes and the
+// mouth are filled with triangles (face_topology.h), so a lid or a lip is pulled towards the
+// one across: a displacement carried through the subdivision as it is opened the stylized
+// mouth and eyes about half as far as the video's (a shared clip's mouth moved 0.017 of the
+// eye-corner distance against 0.036). Solving for the control displacement that moves the
+// original vertices exactly as asked keeps the openings, and the new vertices stay smooth.
+struct DenseTransfer {
+  geometry::Subdivision subdivision;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> originals;
+};
+
+const DenseTransfer& dense_transfer(int rounds) {
   static const geometry::FaceTopology topology = geometry::load_face_topology();
-  static std::map<int, geometry::Subdivision> cache;
+  static std::map<int, std::unique_ptr<DenseTransfer>> cache;
   static std::mutex mutex;
   std::lock_guard<std::mutex> lock(mutex);
   auto found = cache.find(rounds);
   if (found == cache.end()) {
-    found = cache.emplace(rounds, geometry::subdivide(topology.faces, kPoints, rounds)).first;
+    auto transfer = std::make_unique<DenseTransfer>();
+    transfer->subdivision = geometry::subdivide(topology.faces, kPoints, rounds);
+    const Eigen::SparseMatrix<double> originals = transfer->subdivision.positions.topRows(kPoints);
+    transfer->originals.compute(originals);
+    if (transfer->originals.info() != Eigen::Success) {
+      throw Error(ErrorCode::kInternal, "reenactment: the subdivision cannot be inverted");
+    }
+    found = cache.emplace(rounds, std::move(transfer)).first;
   }
-  return found->second;
+  return *found->second;
 }
 
 Eigen::VectorXd flat(const face::Mesh468& shape) {
@@ -38,13 +59,14 @@ Eigen::VectorXd flat(const face::Mesh468& shape) {
   return v;
 }
 
-// A displacement of the 468 points (3 * 468, pixels) on the dense stylized mesh: through the
-// subdivision, each dense vertex scaled by its local stretch.
-render::Vertices to_dense(const Eigen::VectorXd& coarse, const geometry::Subdivision& s,
+// A displacement of the 468 points (3 * 468, pixels) on the dense stylized mesh: the original
+// vertices move by it exactly (DenseTransfer), each dense vertex scaled by its local stretch.
+render::Vertices to_dense(const Eigen::VectorXd& coarse, const DenseTransfer& transfer,
                           const Eigen::VectorXd& stretch) {
   const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> points(
       coarse.data(), kPoints, 3);
-  render::Vertices dense = s.positions * points;
+  const Eigen::MatrixXd control = transfer.originals.solve(Eigen::MatrixXd(points));
+  render::Vertices dense = transfer.subdivision.positions * control;
   for (Eigen::Index v = 0; v < dense.rows(); ++v) dense.row(v) *= stretch(v);
   return dense;
 }
@@ -108,7 +130,7 @@ Rig rig_from_json(const json& j) {
     rig.pixels_per_cm = j.at("pixels_per_cm").get<double>();
     if (!(rig.pixels_per_cm > 0)) throw Error(ErrorCode::kInvalidArgument, "rig: bad scale");
     static const geometry::FaceTopology topology = geometry::load_face_topology();
-    const geometry::Subdivision& s = subdivision(rig.subdivisions);
+    const geometry::Subdivision& s = dense_transfer(rig.subdivisions).subdivision;
     rig.mesh.faces = s.faces;
     rig.mesh.uv = s.texcoords * topology.uv;
     rig.mesh.vertices = vertices_from_json(j.at("vertices"), s.positions.rows());
@@ -130,12 +152,13 @@ json Motion::summary() const {
           {"residual_energy_curve", residual_curve},
           {"opening_error", {{"mouth", opening_errors[0]}, {"eyes", opening_errors[1]}}},
           {"mesh_follow_r", {{"mouth", mesh_follow_r[0]}, {"eyes", mesh_follow_r[1]}}},
+          {"mesh_follow_gain", {{"mouth", mesh_follow_gain[0]}, {"eyes", mesh_follow_gain[1]}}},
           {"residual_rms_px", residual_rms_px}};
 }
 
 Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptions& options) {
-  const geometry::Subdivision& s = subdivision(rig.subdivisions);
-  if (s.positions.rows() != rig.mesh.vertices.rows() ||
+  const DenseTransfer& transfer = dense_transfer(rig.subdivisions);
+  if (transfer.subdivision.positions.rows() != rig.mesh.vertices.rows() ||
       rig.rest.rows() != rig.mesh.vertices.rows()) {
     throw Error(ErrorCode::kInvalidArgument, "reenactment: the rig's mesh is not the face mesh");
   }
@@ -273,7 +296,7 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     const double peak = weights.col(i).cwiseAbs().maxCoeff();
     if (peak > 0) weights.col(i) /= peak, basis.col(i) *= peak;
     motion.targets.push_back(
-        {"motion_" + std::to_string(i + 1), to_dense(basis.col(i), s, stretch)});
+        {"motion_" + std::to_string(i + 1), to_dense(basis.col(i), transfer, stretch)});
   }
   motion.basis_size = k;
   const Eigen::MatrixXd missed = d - weights * basis.transpose();
@@ -282,10 +305,12 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
   // Named expressions: the displacement of the frame where the mouth is widest open, and of the
   // one where the eyes are most closed, where the video shows one clearly.
   if (mouth[widest] - mouth[neutral] > 0.05) {
-    motion.targets.push_back({"mouth_open", to_dense(d.row(widest).transpose(), s, stretch)});
+    motion.targets.push_back(
+        {"mouth_open", to_dense(d.row(widest).transpose(), transfer, stretch)});
   }
   if (eyes[neutral] - eyes[closest] > 0.03) {
-    motion.targets.push_back({"eyes_closed", to_dense(d.row(closest).transpose(), s, stretch)});
+    motion.targets.push_back(
+        {"eyes_closed", to_dense(d.row(closest).transpose(), transfer, stretch)});
   }
   for (int t = 0; t < t_count; ++t) {
     std::vector<double> w(motion.targets.size(), 0.0);
@@ -303,6 +328,10 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     mesh_eyes.push_back(eye_opening(m));
   }
   motion.mesh_follow_r = {core::pearson(mouth, mesh_mouth), core::pearson(eyes, mesh_eyes)};
+  const auto gain = [&](const std::vector<double>& mesh, double video_variation) {
+    return video_variation > 0 ? std::sqrt(variation(mesh) / video_variation) : 0.0;
+  };
+  motion.mesh_follow_gain = {gain(mesh_mouth, mouth_variation), gain(mesh_eyes, eyes_variation)};
   return motion;
 }
 

@@ -57,6 +57,9 @@ struct Motion {
   std::array<double, 2> opening_errors{};  // mouth and eyes: RMS miss over their variation
   // Pearson r of the video's mouth and eye openings and the stylized mesh's at each frame.
   std::array<double, 2> mesh_follow_r{};
+  // How far they move: the spread of the stylized mesh's openings over the video's (the
+  // stylization's local stretch and face width make it differ from 1).
+  std::array<double, 2> mesh_follow_gain{};
   nlohmann::json summary() const;
 };
 

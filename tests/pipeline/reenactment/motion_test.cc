@@ -69,10 +69,12 @@ TEST(MotionTest, AFewTargetsCarryTheMotionAndTheWeightsFollowIt) {
   EXPECT_EQ(motion.targets[1].name, "mouth_open");
   // The widest frame moves the chin by 1 cm = 10 px of the stylized head, scaled by how much
   // the stylization stretched it there (about 1.2^0.5 for a 20 % wider face).
+  // The track's step (the lower face moves, the upper stays) rings through the transfer that
+  // keeps the original vertices' moves exact: dense vertices near it overshoot by about a tenth.
   const double moved = motion.targets[1].displacement.col(1).maxCoeff();
   EXPECT_GT(moved, 10 * 1.05);
-  EXPECT_LT(moved, 10 * 1.2);
-  EXPECT_GT(motion.targets[1].displacement.col(1).minCoeff(), -1e-9);  // nothing moves up
+  EXPECT_LT(moved, 10 * 1.2 * 1.15);
+  EXPECT_GT(motion.targets[1].displacement.col(1).minCoeff(), -0.15 * moved);
   // The neutral frame is the rig's mesh; rotations are the frames' poses.
   EXPECT_LT((frame_vertices(rig, motion, 0) - rig.mesh.vertices).cwiseAbs().maxCoeff(), 1e-9);
   for (int t = 0; t < 40; ++t) {
@@ -103,6 +105,35 @@ TEST(MotionTest, ABlinkWithTooLittleEnergyForTheEnergyRuleKeepsItsTarget) {
   EXPECT_LE(motion.opening_errors[1], options.opening_error);
   EXPECT_GT(motion.mesh_follow_r[0], 0.99);  // the stylized mesh opens and blinks with the video
   EXPECT_GT(motion.mesh_follow_r[1], 0.99);
+}
+
+TEST(MotionTest, LidsAndLipsOfTheDenseMeshMoveAsFarAsTheVideos) {
+  // Loop subdivision pulls each original vertex towards its neighbours, the lid across the
+  // filled eye among them: carried through it as it is, a lid's move shrank to about half.
+  Rig rig = dome_rig();
+  rig.mesh.vertices = rig.rest;  // no stretch: the video's move in the head's pixels
+  std::vector<double> opening(30, 0.0);
+  DrivingTrack track = synthetic_track(opening);
+  for (int t = 10; t < 20; ++t) {
+    track.tracked[t].shape[159][1] += 0.1;  // the upper lid down by 1 mm = 1 px of the rig
+    track.tracked[t].shape[14][1] += 0.2;   // the lower lip down by 2 mm
+  }
+  MotionOptions options;
+  options.smoothing_radius = 0;
+  const Motion motion = build_motion(rig, track, options);
+  const render::Vertices moved = frame_vertices(rig, motion, 15) - rig.mesh.vertices;
+  EXPECT_NEAR(moved(159, 1), 1.0, 0.02);
+  EXPECT_NEAR(moved(14, 1), 2.0, 0.04);
+  EXPECT_NEAR(moved(145, 1), 0.0, 0.02);  // the lower lid stays
+  // The openings are over the eye-corner distance: moved as far in pixels, they spread by the
+  // ratio of the video's head width (in the rig's pixels) to the rig's.
+  const face::Point3 &a = face::canonical_head().points[33],
+                     &b = face::canonical_head().points[263];
+  const double video_width = std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+  const double width_ratio = video_width * rig.pixels_per_cm /
+                             (rig.mesh.vertices.row(33) - rig.mesh.vertices.row(263)).norm();
+  EXPECT_NEAR(motion.mesh_follow_gain[0] / width_ratio, 1.0, 0.05);
+  EXPECT_NEAR(motion.mesh_follow_gain[1] / width_ratio, 1.0, 0.05);
 }
 
 TEST(MotionTest, TheNeutralFramesMissedYawTurnsEveryFrame) {
