@@ -72,21 +72,36 @@ render::Vertices to_dense(const Eigen::VectorXd& coarse, const DenseTransfer& tr
 }
 
 // How much the stylization stretched the face around each vertex: the square root of the
-// area ratio of its faces, stylized over rest, kept within [0.5, 2].
+// area ratio, stylized over rest, of the face mesh's triangles near it, weighted by a Gaussian
+// of their distance, kept within [0.5, 2]. Its width is a facial feature's: a vertex's own
+// triangles alone read thinner lips as a smaller face, and a lower lip scaled by 0.67 below
+// a chin scaled by 0.94 lagged its jaw and kept the mouth nearly shut.
 Eigen::VectorXd local_stretch(const Rig& rig) {
-  const Eigen::Index n = rig.mesh.vertices.rows();
-  Eigen::VectorXd styled = Eigen::VectorXd::Zero(n), rest = Eigen::VectorXd::Zero(n);
-  const auto area = [](const render::Vertices& v, int a, int b, int c) {
-    return 0.5 * (v.row(b) - v.row(a)).cross(v.row(c) - v.row(a)).norm();
+  static const geometry::FaceTopology topology = geometry::load_face_topology();
+  const render::Faces& faces = topology.faces;  // over the 468 originals, the first vertices
+  const auto area = [&](const render::Vertices& v, Eigen::Index f) {
+    const auto a = v.row(faces(f, 0)), b = v.row(faces(f, 1)), c = v.row(faces(f, 2));
+    return 0.5 * (b - a).cross(c - a).norm();
   };
-  for (Eigen::Index f = 0; f < rig.mesh.faces.rows(); ++f) {
-    const int a = rig.mesh.faces(f, 0), b = rig.mesh.faces(f, 1), c = rig.mesh.faces(f, 2);
-    const double s = area(rig.mesh.vertices, a, b, c), r = area(rig.rest, a, b, c);
-    for (int v : {a, b, c}) styled(v) += s, rest(v) += r;
+  Eigen::VectorXd styled(faces.rows()), rest(faces.rows());
+  render::Vertices centres(faces.rows(), 3);
+  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
+    styled(f) = area(rig.mesh.vertices, f);
+    rest(f) = area(rig.rest, f);
+    centres.row(f) =
+        (rig.rest.row(faces(f, 0)) + rig.rest.row(faces(f, 1)) + rig.rest.row(faces(f, 2))) / 3;
   }
+  const double width = (rig.rest.row(33) - rig.rest.row(263)).norm();
+  const double sigma = 0.25 * width;  // about half a mouth's width
+  const Eigen::Index n = rig.mesh.vertices.rows();
   Eigen::VectorXd stretch(n);
   for (Eigen::Index v = 0; v < n; ++v) {
-    stretch(v) = rest(v) > 0 ? std::clamp(std::sqrt(styled(v) / rest(v)), 0.5, 2.0) : 1.0;
+    const Eigen::ArrayXd w =
+        (-(centres.rowwise() - rig.rest.row(v)).rowwise().squaredNorm().array() /
+         (2 * sigma * sigma))
+            .exp();
+    const double r = (w * rest.array()).sum();
+    stretch(v) = r > 0 ? std::clamp(std::sqrt((w * styled.array()).sum() / r), 0.5, 2.0) : 1.0;
   }
   return stretch;
 }

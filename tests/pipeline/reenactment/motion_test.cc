@@ -136,6 +136,26 @@ TEST(MotionTest, LidsAndLipsOfTheDenseMeshMoveAsFarAsTheVideos) {
   EXPECT_NEAR(motion.mesh_follow_gain[1] / width_ratio, 1.0, 0.05);
 }
 
+TEST(MotionTest, ThinnerLipsMoveWithTheirJaw) {
+  // The stylization halves the lower lip's height (a band 8 px each side of point 17, on a face
+  // 300 px wide): the lip must still open about as far as the chin drops.
+  Rig rig = dome_rig();
+  rig.mesh.vertices = rig.rest;
+  const double lip = rig.rest(17, 1);
+  for (Eigen::Index v = 0; v < rig.rest.rows(); ++v) {
+    const double dy = rig.rest(v, 1) - lip;
+    if (std::abs(dy) < 8) rig.mesh.vertices(v, 1) = lip + 0.5 * dy;
+  }
+  std::vector<double> opening;
+  for (int t = 0; t < 30; ++t) opening.push_back(0.5 - 0.5 * std::cos(0.4 * t));
+  MotionOptions options;
+  options.smoothing_radius = 0;
+  const Motion motion = build_motion(rig, synthetic_track(opening), options);
+  ASSERT_EQ(motion.targets.back().name, "mouth_open");
+  const render::Vertices& open = motion.targets.back().displacement;
+  EXPECT_GT(open(17, 1), 0.95 * open(152, 1));  // 0.85 with each vertex's own triangles
+}
+
 TEST(MotionTest, TheNeutralFramesMissedYawTurnsEveryFrame) {
   std::vector<double> opening(12, 0.0);
   opening[5] = 1;
