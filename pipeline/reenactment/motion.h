@@ -40,6 +40,7 @@ struct MotionOptions {
   // video's by at most this RMS share of their variation over the clip.
   double opening_error = 0.15;
   int smoothing_radius = 1;  // frames each side averaged against tracking jitter
+  double jitter_cm = 0.05;   // ... where a point moves by about this or less (0: all alike)
 };
 
 struct Motion {

@@ -156,6 +156,22 @@ TEST(MotionTest, ThinnerLipsMoveWithTheirJaw) {
   EXPECT_GT(open(17, 1), 0.95 * open(152, 1));  // 0.85 with each vertex's own triangles
 }
 
+TEST(MotionTest, SmoothingTakesJitterOutButKeepsABlink) {
+  Rig rig = dome_rig();
+  rig.mesh.vertices = rig.rest;
+  std::vector<double> opening(30, 0.0);
+  DrivingTrack track = synthetic_track(opening);
+  for (int t = 0; t < 30; ++t) {
+    for (face::Point3& p : track.tracked[t].shape) p[0] += t % 2 ? 0.01 : -0.01;  // 0.1 mm
+  }
+  for (int lid : {159, 386}) track.tracked[15].shape[lid][1] += 0.4;  // a one-frame blink
+  const Motion motion = build_motion(rig, track);                     // default smoothing
+  const render::Vertices blink = frame_vertices(rig, motion, 15) - rig.mesh.vertices;
+  EXPECT_GT(blink(159, 1), 0.9 * 4);  // 4 mm = 4 px of the rig; a plain average kept a third
+  const render::Vertices step = frame_vertices(rig, motion, 6) - frame_vertices(rig, motion, 5);
+  EXPECT_LT(std::abs(step(1, 0)), 0.5 * 0.2);  // the nose tip's jitter: 0.2 px a frame raw
+}
+
 TEST(MotionTest, TheNeutralFramesMissedYawTurnsEveryFrame) {
   std::vector<double> opening(12, 0.0);
   opening[5] = 1;
