@@ -33,6 +33,7 @@ cv::Mat with_dark_mouth(const cv::Mat& texture) {
 
 cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
                      int height) {
+  const int side = kSupersampling * height;
   // The tracked frame shown: the last one at or before `frame`.
   const auto after = std::upper_bound(motion.frames.begin(), motion.frames.end(), frame);
   const size_t k = after == motion.frames.begin() ? 0 : (after - motion.frames.begin()) - 1;
@@ -41,16 +42,20 @@ cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motio
   // The camera is fixed to the neutral head's box, so that only the head moves.
   const Eigen::Vector3d lo = rig.mesh.vertices.colwise().minCoeff().transpose();
   const Eigen::Vector3d hi = rig.mesh.vertices.colwise().maxCoeff().transpose();
-  render::Camera camera = render::photo_camera(height, height);
+  render::Camera camera = render::photo_camera(side, side);
   camera.rotation = motion.rotations.at(k).toRotationMatrix();
   camera.pivot = 0.5 * (lo + hi);
-  camera.scale = 0.8 * height / std::max(hi.x() - lo.x(), hi.y() - lo.y());
-  camera.offset = Eigen::Vector2d(0.5 * (height - 1), 0.5 * (height - 1));
+  camera.scale = 0.8 * side / std::max(hi.x() - lo.x(), hi.y() - lo.y());
+  camera.offset = Eigen::Vector2d(0.5 * (side - 1), 0.5 * (side - 1));
   render::RenderOptions options;
   options.texture_width = texture.cols;
   options.texture_height = texture.rows;
   options.cull_back_faces = true;
-  return render::shade(render::render(mesh, camera, options), texture, cv::Scalar::all(255));
+  const cv::Mat drawn =
+      render::shade(render::render(mesh, camera, options), texture, cv::Scalar::all(255));
+  cv::Mat out;
+  cv::resize(drawn, out, cv::Size(height, height), 0, 0, cv::INTER_AREA);
+  return out;
 }
 
 int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion& motion,

@@ -20,7 +20,10 @@ namespace p3d::reenactment {
 cv::Mat with_dark_mouth(const cv::Mat& texture);
 
 // The right half of frame `frame` of the clip: `height` pixels square, on white. Video frames
-// without a face show the last tracked frame's expression and pose.
+// without a face show the last tracked frame's expression and pose. Drawn at kSupersampling
+// times the side and averaged down: the texture is four times finer than a 256 px head, and
+// sampled once per pixel its strokes aliased into grain that changed from frame to frame.
+constexpr int kSupersampling = 2;
 cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
                      int height);
 
