@@ -185,11 +185,12 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
   // points move by a median 0.3 mm a frame), so a blink or a word, which moves a lid or a lip by
   // millimetres in a frame, keeps its depth (averaged alike, a shared clip's eyes followed the
   // video with r 0.58, not 0.62).
-  std::vector<Eigen::VectorXd> shapes(t_count);
+  std::vector<Eigen::VectorXd> tracked(t_count), shapes(t_count);
+  for (int t = 0; t < t_count; ++t) tracked[t] = flat(frames[t].shape);
   Motion motion;
   const double tau = options.jitter_cm;
   for (int t = 0; t < t_count; ++t) {
-    const Eigen::VectorXd own = flat(frames[t].shape);
+    const Eigen::VectorXd& own = tracked[t];
     Eigen::VectorXd sum = Eigen::VectorXd::Zero(3 * kPoints), weight = sum;
     Eigen::Vector4d q_sum = Eigen::Vector4d::Zero();
     const Eigen::Quaterniond centre(frames[t].pose.rotation);
@@ -197,7 +198,7 @@ Motion build_motion(const Rig& rig, const DrivingTrack& track, const MotionOptio
     for (int u = std::max(0, t - options.smoothing_radius);
          u <= std::min(t_count - 1, t + options.smoothing_radius); ++u) {
       if (std::abs(frames[u].index - frames[t].index) > options.smoothing_radius) continue;
-      const Eigen::VectorXd other = flat(frames[u].shape);
+      const Eigen::VectorXd& other = tracked[u];
       for (int i = 0; i < kPoints; ++i) {
         const double w =
             tau > 0 ? std::exp(-(other.segment<3>(3 * i) - own.segment<3>(3 * i)).squaredNorm() /
