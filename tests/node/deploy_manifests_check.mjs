@@ -990,7 +990,7 @@ function checkKubernetes(model, ctx) {
         fail(`${so.where}: query must count rows of the table jobs: ${q}`);
       const where = /\bwhere\s+state\s*(?:=\s*('[a-z]+')|in\s*\(([^)]*)\))\s*;?\s*$/i.exec(q);
       const states = where ? (where[1] ?? where[2]).split(",").map((x) => x.trim()) : [];
-      if (states.toSorted().join() !== NEEDING_A_WORKER.join())
+      if ([...states].sort().join() !== NEEDING_A_WORKER.join())
         fail(
           `${so.where}: query must count exactly the jobs that need a worker, WHERE state IN (${NEEDING_A_WORKER.join(", ")}): ${q}`,
         );
