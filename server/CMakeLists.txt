@@ -7,6 +7,7 @@ add_library(p3d_server
   job_runner.cc
   json_log.cc
   metrics.cc
+  multipart_form.cc
   problem.cc
   server.cc
   store/job_store.cc

@@ -19,6 +19,7 @@
 #include "proto/http_url.h"
 #include "proto/job.h"
 #include "server/json_log.h"
+#include "server/multipart_form.h"
 #include "server/problem.h"
 #include "server/web_app.h"
 #include "server/webhooks/webhook_destination.h"
@@ -86,11 +87,73 @@ std::string image_extension(core::ImageType type) {
   return type == core::ImageType::kJpeg ? "jpg" : core::image_type_name(type);
 }
 
-UploadedFile read_image(const ApiContext& ctx, const Request& req, const std::string& part) {
-  if (!req.has_file(part)) {
+Error body_too_large(const ApiContext& ctx) {
+  return Error(ErrorCode::kPayloadTooLarge, "the request body is over the limit of " +
+                                                std::to_string(max_request_bytes(ctx.config)) +
+                                                " bytes");
+}
+
+// Makes httplib hand a multipart body over as it is, for MultipartForm: it runs its own
+// multipart parser whenever the request's Content-Type says multipart/form-data. The header is
+// put back when this ends. The Request is httplib's own mutable object, handed over as const.
+class RawBodyReading {
+ public:
+  explicit RawBodyReading(const Request& req) {
+    if (!req.is_multipart_form_data()) return;
+    header_ = &const_cast<Request&>(req).headers.find("Content-Type")->second;
+    original_ = *header_;
+    *header_ = "application/octet-stream";
+  }
+  ~RawBodyReading() {
+    if (header_) *header_ = original_;
+  }
+  RawBodyReading(const RawBodyReading&) = delete;
+  RawBodyReading& operator=(const RawBodyReading&) = delete;
+
+ private:
+  std::string* header_ = nullptr;
+  std::string original_;
+};
+
+// The body of an upload route, read whole and parsed; refused unless it is multipart/form-data
+// with only the parts `parts` (`described` names them for a person).
+MultipartForm read_form(const ApiContext& ctx, const Request& req, Response& res,
+                        const httplib::ContentReader& reader, const std::vector<std::string>& parts,
+                        const std::string& described) {
+  const int64_t limit = max_request_bytes(ctx.config);
+  std::string body;
+  bool over_limit = false;  // httplib checks a Content-Length; a chunked body is checked here
+  bool whole = false;
+  {
+    const RawBodyReading raw(req);
+    whole = reader([&](const char* data, size_t size) {
+      over_limit = int64_t(body.size() + size) > limit;
+      if (!over_limit) body.append(data, size);
+      return !over_limit;
+    });
+  }
+  if (over_limit || res.status == 413) throw body_too_large(ctx);
+  if (!whole) throw Error(ErrorCode::kBadRequest, "the request body could not be read whole");
+  const std::string content_type = req.get_header_value("Content-Type");
+  if (!MultipartForm::is_form_data(content_type)) {
+    throw Error(ErrorCode::kUnsupportedMediaType,
+                "the body must be multipart/form-data with " + described);
+  }
+  MultipartForm form = MultipartForm::parse(content_type, body);
+  for (const FormPart& part : form.parts()) {
+    if (std::find(parts.begin(), parts.end(), part.name) == parts.end()) {
+      throw Error(ErrorCode::kInvalidArgument, part.name + ": unknown form part");
+    }
+  }
+  return form;
+}
+
+UploadedFile read_image(const ApiContext& ctx, const MultipartForm& form, const std::string& part) {
+  const FormPart* found = form.find(part);
+  if (!found) {
     throw Error(ErrorCode::kInvalidArgument, part + ": missing (a JPEG, PNG or WebP file)");
   }
-  std::string bytes = req.get_file_value(part).content;
+  std::string bytes = found->content;
   if (int64_t(bytes.size()) > ctx.config.max_upload_bytes) {
     throw Error(ErrorCode::kPayloadTooLarge, part + ": " + std::to_string(bytes.size()) +
                                                  " bytes; the limit is " +
@@ -143,14 +206,16 @@ class TempFile {
 // 413 naming the part) instead of failing its job later. Whether a face is in it only the job
 // finds out. Frames are decoded small (the check needs none of their pixels) in a child
 // process, so a hostile file cannot hang or crash the server.
-std::optional<UploadedFile> read_video(const ApiContext& ctx, const Request& req, bool required) {
+std::optional<UploadedFile> read_video(const ApiContext& ctx, const MultipartForm& form,
+                                       bool required) {
   const std::string part = "driving";
-  if (!req.has_file(part)) {
+  const FormPart* found = form.find(part);
+  if (!found) {
     if (required)
       throw Error(ErrorCode::kInvalidArgument, part + ": missing (an MP4, MOV or WebM video)");
     return std::nullopt;
   }
-  std::string bytes = req.get_file_value(part).content;
+  std::string bytes = found->content;
   const VideoLimits& limits = ctx.config.video;
   if (int64_t(bytes.size()) > limits.max_bytes) {
     throw Error(ErrorCode::kVideoTooLarge, part + ": " + std::to_string(bytes.size()) +
@@ -186,9 +251,10 @@ void check_webhook(const ApiContext& ctx, const std::string& webhook) {
   }
 }
 
-json read_params(const ApiContext& ctx, const Request& req) {
-  if (!req.has_file("params")) return job_params_to_json(JobParams{});
-  const json j = json::parse(req.get_file_value("params").content, nullptr, false);
+json read_params(const ApiContext& ctx, const MultipartForm& form) {
+  const FormPart* found = form.find("params");
+  if (!found) return job_params_to_json(JobParams{});
+  const json j = json::parse(found->content, nullptr, false);
   if (j.is_discarded()) throw Error(ErrorCode::kInvalidArgument, "params: not valid JSON");
   const JobParams params = parse_job_params(j);
   if (!params.webhook.empty()) check_webhook(ctx, params.webhook);
@@ -319,41 +385,30 @@ void send_accepted(ApiContext& ctx, const Request& req, Response& res, JobView j
   send_json(res, status, job_to_json(job));
 }
 
-// Refuses a body that is not multipart or has a part other than `parts`.
-void check_parts(const Request& req, const std::vector<std::string>& parts,
-                 const std::string& described) {
-  if (!req.is_multipart_form_data()) {
-    throw Error(ErrorCode::kUnsupportedMediaType,
-                "the body must be multipart/form-data with " + described);
-  }
-  for (const auto& part : req.files) {
-    if (std::find(parts.begin(), parts.end(), part.first) == parts.end()) {
-      throw Error(ErrorCode::kInvalidArgument, part.first + ": unknown form part");
-    }
-  }
-}
-
-void post_job(ApiContext& ctx, const Request& req, Response& res) {
-  check_parts(req, {"content", "style", "params", "driving"},
-              "parts content, style, params and (optionally) driving");
+void post_job(ApiContext& ctx, const Request& req, Response& res,
+              const httplib::ContentReader& reader) {
+  const MultipartForm form =
+      read_form(ctx, req, res, reader, {"content", "style", "params", "driving"},
+                "parts content, style, params and (optionally) driving");
   Submission s;
   s.owner = owner_of(ctx, req).value_or("");
   s.idempotency_key = idempotency_key(req);
-  s.params = read_params(ctx, req);
-  s.content = read_image(ctx, req, "content");
-  s.style = read_image(ctx, req, "style");
-  s.driving = read_video(ctx, req, false);
+  s.params = read_params(ctx, form);
+  s.content = read_image(ctx, form, "content");
+  s.style = read_image(ctx, form, "style");
+  s.driving = read_video(ctx, form, false);
   auto [job, created] = ctx.runner.submit(std::move(s));
   send_accepted(ctx, req, res, std::move(job), created);
 }
 
 // A succeeded stylization animated again by another driving video, without its texture stage.
-void post_animation(ApiContext& ctx, const Request& req, Response& res) {
-  check_parts(req, {"driving"}, "the part driving");
+void post_animation(ApiContext& ctx, const Request& req, Response& res,
+                    const httplib::ContentReader& reader) {
+  const MultipartForm form = read_form(ctx, req, res, reader, {"driving"}, "the part driving");
   Submission s;
   s.owner = owner_of(ctx, req).value_or("");
   s.idempotency_key = idempotency_key(req);
-  s.driving = read_video(ctx, req, true);
+  s.driving = read_video(ctx, form, true);
   auto [job, created] = ctx.runner.animate(req.matches[1], owner_of(ctx, req), std::move(s));
   send_accepted(ctx, req, res, std::move(job), created);
 }
@@ -649,12 +704,9 @@ httplib::Server::HandlerResponse on_error(const ApiContext& ctx, const Request& 
   const ErrorCode code = error_code_for_status(res.status);
   std::string detail = "no route " + req.method + " " + req.path;
   if (code == ErrorCode::kPayloadTooLarge) {
-    detail = "the request body is over the limit of " +
-             std::to_string(max_request_bytes(ctx.config)) + " bytes";
+    detail = body_too_large(ctx).what();
   } else if (res.status == 400) {
-    detail =
-        "the HTTP request is malformed: its request line, headers or multipart body could "
-        "not be parsed";
+    detail = "the HTTP request is malformed: its request line or headers could not be parsed";
   } else if (code != ErrorCode::kNotFound) {
     detail = "the request could not be handled (HTTP " + std::to_string(res.status) + ")";
   }
@@ -689,11 +741,19 @@ void register_routes(httplib::Server& http, ApiContext& ctx, Routes routes) {
   auto route = [&ctx](void (*handler)(ApiContext&, const Request&, Response&)) {
     return [&ctx, handler](const Request& req, Response& res) { handler(ctx, req, res); };
   };
+  // Upload routes read their body themselves (read_form).
+  auto upload = [&ctx](void (*handler)(ApiContext&, const Request&, Response&,
+                                       const httplib::ContentReader&)) {
+    return
+        [&ctx, handler](const Request& req, Response& res, const httplib::ContentReader& reader) {
+          handler(ctx, req, res, reader);
+        };
+  };
   if (routes == Routes::kApi) {
     const std::string job = std::string("/v1/jobs/") + kJobId;
-    http.Post("/v1/jobs", route(post_job));
+    http.Post("/v1/jobs", upload(post_job));
     http.Get("/v1/jobs", route(list_jobs));
-    http.Post(job + "/animations", route(post_animation));
+    http.Post(job + "/animations", upload(post_animation));
     http.Get(job, route(get_job));
     http.Delete(job, route(delete_job));
     http.Get(job + "/events", route(job_events));

@@ -3,6 +3,10 @@ p3d_add_test(p3d_server_test SANITIZE
   SOURCES server_test.cc
   LIBS p3d_server p3d_core PkgConfig::HTTPLIB)
 
+p3d_add_test(p3d_multipart_form_test SANITIZE
+  SOURCES multipart_form_test.cc
+  LIBS p3d_server)
+
 # A server process with the fake job function, for kill -9 restart tests and the OpenAPI check.
 add_executable(p3d_server_child server_child.cc)
 target_include_directories(p3d_server_child PRIVATE ${PROJECT_SOURCE_DIR})

@@ -1,8 +1,12 @@
 // The HTTP service over real loopback HTTP, with the fake job function standing in for the
 // pipeline (tests/server/fake_job.h). The real pipeline runs in server_e2e_test.cc.
 
+#include <arpa/inet.h>
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -10,6 +14,7 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include <spdlog/sinks/ostream_sink.h>
@@ -432,6 +437,67 @@ TEST_F(ServerTest, RequestsHttplibRefusesGetAProblemWithTheSameStatus) {
       "bad_request");
   expect_problem(client_->Put("/v1/jobs", "{}", "application/json"), 404, "not_found");
   EXPECT_TRUE(body_of(client_->Get("/v1/jobs"))["jobs"].empty());
+}
+
+// Found on a fresh Debian 12, whose Node.js 18 fetch writes a form in pieces: httplib's own
+// multipart parser lost the form when the first piece of the body ended before the first
+// boundary line, and the upload was refused with 400. Here the body goes out a few bytes at a
+// time, then chunked, and the job's inputs must be the bytes sent.
+TEST_F(ServerTest, AFormWrittenInSmallPiecesIsReadWhole) {
+  start();
+  const std::string content = test_image(48, 40), style = test_image(40, 48, ".jpg");
+  const std::string boundary = "----piecewise-form-0123";
+  auto part = [&](const std::string& name, const std::string& type, const std::string& bytes) {
+    return "--" + boundary + "\r\nContent-Disposition: form-data; name=\"" + name +
+           "\"; filename=\"" + name + "\"\r\nContent-Type: " + type + "\r\n\r\n" + bytes + "\r\n";
+  };
+  const std::string body =
+      part("content", "image/png", content) + part("style", "image/jpeg", style) +
+      part("params", "application/json", R"({"seed": 5})") + "--" + boundary + "--\r\n";
+
+  for (const bool chunked : {false, true}) {
+    SCOPED_TRACE(chunked ? "chunked" : "Content-Length");
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    ASSERT_GE(fd, 0);
+    const int one = 1;
+    setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(uint16_t(server_->port()));
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
+    auto send_all = [fd](const std::string& bytes) {
+      ASSERT_EQ(send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL), ssize_t(bytes.size()));
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));  // each piece its own read
+    };
+    send_all(
+        "POST /v1/jobs HTTP/1.1\r\nHost: test\r\nConnection: close\r\n"
+        "Content-Type: multipart/form-data; boundary=\"" +
+        boundary + "\"\r\n" +
+        (chunked ? std::string("Transfer-Encoding: chunked\r\n")
+                 : "Content-Length: " + std::to_string(body.size()) + "\r\n") +
+        "\r\n");
+    for (size_t at = 0; at < body.size();) {
+      const size_t n = std::min(body.size() - at, at < 300 ? size_t(7) : size_t(4096));
+      std::ostringstream chunk;
+      if (chunked) chunk << std::hex << n << "\r\n";
+      chunk << body.substr(at, n) << (chunked ? "\r\n" : "");
+      send_all(chunk.str());
+      at += n;
+    }
+    if (chunked) send_all("0\r\n\r\n");
+    std::string response;
+    char buffer[4096];
+    for (ssize_t n; (n = recv(fd, buffer, sizeof buffer, 0)) > 0;) response.append(buffer, n);
+    close(fd);
+    ASSERT_EQ(response.compare(0, 12, "HTTP/1.1 202"), 0) << response;
+    const json job = json::parse(response.substr(response.find("\r\n\r\n") + 4));
+    const std::string id = job.value("id", "");
+    EXPECT_EQ(job["params"]["seed"], 5);
+    EXPECT_EQ(testing::read_text(dir_.path() / "jobs" / id / "input" / "content.png"), content);
+    EXPECT_EQ(testing::read_text(dir_.path() / "jobs" / id / "input" / "style.jpg"), style);
+    EXPECT_EQ(wait_finished(*client_, id)["state"], "succeeded");
+  }
 }
 
 // Found by the soak test: a download racing a DELETE (or the janitor) answered 422 with the
