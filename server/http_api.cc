@@ -144,6 +144,9 @@ MultipartForm read_form(const ApiContext& ctx, const Request& req, Response& res
     if (std::find(parts.begin(), parts.end(), part.name) == parts.end()) {
       throw Error(ErrorCode::kInvalidArgument, part.name + ": unknown form part");
     }
+    if (form.find(part.name) != &part) {
+      throw Error(ErrorCode::kInvalidArgument, part.name + ": given more than once");
+    }
   }
   return form;
 }

@@ -144,7 +144,6 @@ MultipartForm MultipartForm::parse(const std::string& content_type, const std::s
     if (next == std::string::npos) {
       malformed("the body ends inside part '" + part.name + "' (no closing boundary)");
     }
-    if (form.has(part.name)) malformed("the part '" + part.name + "' is given twice");
     if (form.parts_.size() == kMaxParts)
       malformed("more than " + std::to_string(kMaxParts) + " parts");
     part.content = body.substr(content_start, next - content_start);

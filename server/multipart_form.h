@@ -27,11 +27,11 @@ class MultipartForm {
   static std::string boundary_of(const std::string& content_type);
 
   // Throws Error(kBadRequest) saying what is malformed: no boundary, no delimiter line, a part
-  // without a form-data name, the same name twice, or a body that ends inside a part.
+  // without a form-data name, more than 64 parts, or a body that ends inside a part.
   static MultipartForm parse(const std::string& content_type, const std::string& body);
 
   const std::vector<FormPart>& parts() const { return parts_; }
-  // The part called `name`, nullptr when there is none.
+  // The first part called `name`, nullptr when there is none.
   const FormPart* find(const std::string& name) const;
   bool has(const std::string& name) const { return find(name) != nullptr; }
 

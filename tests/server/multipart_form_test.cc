@@ -65,6 +65,12 @@ TEST(MultipartFormTest, PartsKeepTheirBytesNameFilenameAndType) {
   EXPECT_EQ(form.find("empty")->content, "");
   EXPECT_FALSE(form.has("style"));
   EXPECT_EQ(MultipartForm::parse(kType, "--XyZ--").parts().size(), 0u);
+  // A name given twice is kept twice (the routes refuse it naming the part); find gives the first.
+  const MultipartForm twice = MultipartForm::parse(
+      kType, part("Content-Disposition: form-data; name=a", "1") +
+                 part("Content-Disposition: form-data; name=a", "2") + "--XyZ--");
+  ASSERT_EQ(twice.parts().size(), 2u);
+  EXPECT_EQ(twice.find("a")->content, "1");
 }
 
 TEST(MultipartFormTest, EachMalformedBodyIsRefusedSayingWhy) {
@@ -76,7 +82,6 @@ TEST(MultipartFormTest, EachMalformedBodyIsRefusedSayingWhy) {
   EXPECT_NE(refusal("--XyZ\r\nContent-Disposition: form-data; name=\"a\"\r\n").find("headers"),
             std::string::npos);
   EXPECT_NE(refusal("--XyZ junk\r\n").find("CRLF"), std::string::npos);
-  EXPECT_NE(refusal(ok + ok + "--XyZ--").find("'a' is given twice"), std::string::npos);
   EXPECT_NE(refusal(part("Content-Disposition: attachment; name=\"a\"", "1") + "--XyZ--")
                 .find("form-data with a name"),
             std::string::npos);

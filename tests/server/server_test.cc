@@ -414,6 +414,9 @@ TEST_F(ServerTest, EveryBadInputGetsItsDocumentedStatus) {
   auto form = job_form();
   form.push_back({"extra", "1", "", ""});
   expect_problem(client_->Post("/v1/jobs", form), 422, "invalid_argument", "extra");
+  auto twice = job_form();
+  twice.push_back(twice.front());
+  expect_problem(client_->Post("/v1/jobs", twice), 422, "invalid_argument", "content");
   expect_problem(
       client_->Post("/v1/jobs", {{"Idempotency-Key", std::string(300, 'k')}}, job_form()), 422,
       "invalid_argument", "Idempotency-Key");
