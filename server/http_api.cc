@@ -151,12 +151,13 @@ MultipartForm read_form(const ApiContext& ctx, const Request& req, Response& res
   return form;
 }
 
-UploadedFile read_image(const ApiContext& ctx, const MultipartForm& form, const std::string& part) {
-  const FormPart* found = form.find(part);
+// The part's bytes are moved out of `form`, not copied: a body may hold 100 MB.
+UploadedFile read_image(const ApiContext& ctx, MultipartForm& form, const std::string& part) {
+  FormPart* found = form.find(part);
   if (!found) {
     throw Error(ErrorCode::kInvalidArgument, part + ": missing (a JPEG, PNG or WebP file)");
   }
-  std::string bytes = found->content;
+  std::string bytes = std::move(found->content);
   if (int64_t(bytes.size()) > ctx.config.max_upload_bytes) {
     throw Error(ErrorCode::kPayloadTooLarge, part + ": " + std::to_string(bytes.size()) +
                                                  " bytes; the limit is " +
@@ -209,16 +210,15 @@ class TempFile {
 // 413 naming the part) instead of failing its job later. Whether a face is in it only the job
 // finds out. Frames are decoded small (the check needs none of their pixels) in a child
 // process, so a hostile file cannot hang or crash the server.
-std::optional<UploadedFile> read_video(const ApiContext& ctx, const MultipartForm& form,
-                                       bool required) {
+std::optional<UploadedFile> read_video(const ApiContext& ctx, MultipartForm& form, bool required) {
   const std::string part = "driving";
-  const FormPart* found = form.find(part);
+  FormPart* found = form.find(part);
   if (!found) {
     if (required)
       throw Error(ErrorCode::kInvalidArgument, part + ": missing (an MP4, MOV or WebM video)");
     return std::nullopt;
   }
-  std::string bytes = found->content;
+  std::string bytes = std::move(found->content);
   const VideoLimits& limits = ctx.config.video;
   if (int64_t(bytes.size()) > limits.max_bytes) {
     throw Error(ErrorCode::kVideoTooLarge, part + ": " + std::to_string(bytes.size()) +
@@ -390,9 +390,8 @@ void send_accepted(ApiContext& ctx, const Request& req, Response& res, JobView j
 
 void post_job(ApiContext& ctx, const Request& req, Response& res,
               const httplib::ContentReader& reader) {
-  const MultipartForm form =
-      read_form(ctx, req, res, reader, {"content", "style", "params", "driving"},
-                "parts content, style, params and (optionally) driving");
+  MultipartForm form = read_form(ctx, req, res, reader, {"content", "style", "params", "driving"},
+                                 "parts content, style, params and (optionally) driving");
   Submission s;
   s.owner = owner_of(ctx, req).value_or("");
   s.idempotency_key = idempotency_key(req);
@@ -407,7 +406,7 @@ void post_job(ApiContext& ctx, const Request& req, Response& res,
 // A succeeded stylization animated again by another driving video, without its texture stage.
 void post_animation(ApiContext& ctx, const Request& req, Response& res,
                     const httplib::ContentReader& reader) {
-  const MultipartForm form = read_form(ctx, req, res, reader, {"driving"}, "the part driving");
+  MultipartForm form = read_form(ctx, req, res, reader, {"driving"}, "the part driving");
   Submission s;
   s.owner = owner_of(ctx, req).value_or("");
   s.idempotency_key = idempotency_key(req);

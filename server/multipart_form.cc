@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <map>
+#include <utility>
 
 #include "proto/error.h"
 
@@ -157,6 +158,10 @@ const FormPart* MultipartForm::find(const std::string& name) const {
     if (part.name == name) return &part;
   }
   return nullptr;
+}
+
+FormPart* MultipartForm::find(const std::string& name) {
+  return const_cast<FormPart*>(std::as_const(*this).find(name));
 }
 
 }  // namespace p3d::server

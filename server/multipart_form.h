@@ -31,8 +31,10 @@ class MultipartForm {
   static MultipartForm parse(const std::string& content_type, const std::string& body);
 
   const std::vector<FormPart>& parts() const { return parts_; }
-  // The first part called `name`, nullptr when there is none.
+  // The first part called `name`, nullptr when there is none. The mutable one lets a caller
+  // move a large part's content out instead of copying it.
   const FormPart* find(const std::string& name) const;
+  FormPart* find(const std::string& name);
   bool has(const std::string& name) const { return find(name) != nullptr; }
 
  private:
