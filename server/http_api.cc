@@ -124,6 +124,10 @@ MultipartForm read_form(const ApiContext& ctx, const Request& req, Response& res
   std::string body;
   bool over_limit = false;  // httplib checks a Content-Length; a chunked body is checked here
   bool whole = false;
+  // Reserved up front: growing by doubling held up to twice the body at its last copy.
+  const int64_t announced =
+      std::strtoll(req.get_header_value("Content-Length").c_str(), nullptr, 10);
+  if (announced > 0 && announced <= limit) body.reserve(size_t(announced));
   {
     const RawBodyReading raw(req);
     whole = reader([&](const char* data, size_t size) {
