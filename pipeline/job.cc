@@ -21,6 +21,7 @@
 #include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/reenactment/driving_track.h"
 #include "pipeline/reenactment/motion.h"
+#include "pipeline/reenactment/mouth_interior.h"
 #include "pipeline/reenactment/reenactment_clip.h"
 #include "pipeline/result_views.h"
 #include "pipeline/scoring/descriptors.h"
@@ -116,18 +117,25 @@ Driving read_driving(const std::filesystem::path& path, const VideoLimits& limit
   return d;
 }
 
-// The rig animated by a driving video: its morph targets and animations for model.glb, the
-// clip written as reenactment.webm, and the record for result.json. `animated_texture` is the
-// one an animated model is drawn with (reenactment::with_dark_mouth).
-json animate(const reenactment::Rig& rig, const cv::Mat& animated_texture, const Driving& driving,
-             ArtifactWriter& writer, exporter::GlbOptions& glb) {
+// The rig animated by a driving video: model.glb with its morph targets and animations, the
+// clip written as reenactment.webm, and the record for result.json. `texture` is the stylized
+// one; the animated model and the clip show the mouth's inside (mouth_interior.h).
+json animate(const reenactment::Rig& rig, const cv::Mat& texture, const Driving& driving,
+             ArtifactWriter& writer) {
   reenactment::Motion motion = reenactment::build_motion(rig, driving.track);
   const reenactment::TrackedFrame& neutral = driving.track.tracked.at(motion.neutral);
   const geometry::PoseRefinement look = geometry::refine_head_pose(
       *face::FaceAnalyzer::shared(), driving.video.frames.at(neutral.index), neutral.mesh);
   reenactment::add_neutral_missed_yaw(motion, look.pose.yaw_deg - look.initial.yaw_deg);
+  const reenactment::MouthInterior interior = reenactment::add_mouth_interior(rig.mesh);
+  const cv::Mat animated_texture = reenactment::paint_mouth_interior(texture);
+  exporter::GlbOptions glb;
   glb.targets = motion.targets;
+  for (exporter::MorphTarget& target : glb.targets) {
+    target.displacement = interior.extend(target.displacement);
+  }
   glb.animations = reenactment::motion_animations(motion);
+  writer.bytes("model.glb", exporter::glb_bytes(interior.mesh, animated_texture, glb));
   // The encoder writes a file: a scratch name beside the artifacts, then published whole.
   const std::filesystem::path scratch = writer.scratch_path("reenactment.webm");
   const int width = reenactment::write_reenactment_clip(rig, animated_texture, motion,
@@ -363,15 +371,14 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   const reenactment::Rig rig{geo.mesh, geo.content_mesh_canonical.vertices, geo.content.pose.scale,
                              geo_options.subdivisions};
   writer.json_file("rig.json", reenactment::rig_to_json(rig));
-  exporter::GlbOptions glb;
   json reenactment_record;
-  const cv::Mat model_texture = driving ? reenactment::with_dark_mouth(tex.texture) : tex.texture;
   if (driving) {
     const auto t0 = std::chrono::steady_clock::now();
-    reenactment_record = animate(rig, model_texture, *driving, writer, glb);
+    reenactment_record = animate(rig, tex.texture, *driving, writer);
     outcome.stage_seconds["animation"] = seconds_since(t0);
+  } else {
+    writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, tex.texture));
   }
-  writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, model_texture, glb));
   writer.png("texture.png", tex.texture);
   json views = json::array();
   if (extras.write_views) {
@@ -460,10 +467,7 @@ JobOutcome run_animation(const JobInput& input, const ProgressFn& progress,
   check_canceled(cancel);
   start = std::chrono::steady_clock::now();
   report("export", 0, 1, 0.8);
-  exporter::GlbOptions glb;
-  const cv::Mat model_texture = reenactment::with_dark_mouth(texture);
-  const json record = animate(rig, model_texture, driving, writer, glb);
-  writer.bytes("model.glb", exporter::glb_bytes(rig.mesh, model_texture, glb));
+  const json record = animate(rig, texture, driving, writer);
   outcome.stage_seconds["animation"] = seconds_since(start);
   writer.json_file("animation.json", {{"reenactment", record},
                                       {"stage_seconds", outcome.stage_seconds},

@@ -7,29 +7,12 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "pipeline/geometry/face_topology.h"
+#include "pipeline/reenactment/mouth_interior.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
 #include "proto/error.h"
 
 namespace p3d::reenactment {
-
-cv::Mat with_dark_mouth(const cv::Mat& texture) {
-  static const geometry::FaceTopology topology = geometry::load_face_topology();
-  cv::Mat out = texture.clone();
-  for (Eigen::Index f = 0; f < topology.mouth_fill.rows(); ++f) {
-    std::vector<cv::Point> polygon;
-    for (int k = 0; k < 3; ++k) {
-      const int v = topology.mouth_fill(f, k);
-      polygon.emplace_back(static_cast<int>(std::lround(topology.uv(v, 0) * texture.cols)),
-                           static_cast<int>(std::lround(topology.uv(v, 1) * texture.rows)));
-    }
-    // Near black, as a mouth's inside in shadow: the face mesh read the dark red used before
-    // as less open (mouth r 0.71 against 0.83 on a shared clip).
-    cv::fillConvexPoly(out, polygon, cv::Scalar::all(10), cv::LINE_AA);
-  }
-  return out;
-}
 
 cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
                      int height) {
@@ -37,8 +20,9 @@ cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motio
   // The tracked frame shown: the last one at or before `frame`.
   const auto after = std::upper_bound(motion.frames.begin(), motion.frames.end(), frame);
   const size_t k = after == motion.frames.begin() ? 0 : (after - motion.frames.begin()) - 1;
-  render::Mesh mesh = rig.mesh;
-  mesh.vertices = frame_vertices(rig, motion, k);
+  const MouthInterior interior = add_mouth_interior(rig.mesh);
+  render::Mesh mesh = interior.mesh;
+  mesh.vertices = interior.extend(frame_vertices(rig, motion, k));
   // The camera is fixed to the neutral head's box, so that only the head moves.
   const Eigen::Vector3d lo = rig.mesh.vertices.colwise().minCoeff().transpose();
   const Eigen::Vector3d hi = rig.mesh.vertices.colwise().maxCoeff().transpose();

@@ -13,13 +13,8 @@
 
 namespace p3d::reenactment {
 
-// The texture an animated head is drawn with: the stylized texture with the mouth opening's
-// part of the layout (geometry::FaceTopology::mouth_fill) painted dark. A closed mouth hides
-// those texels (its fill has no area); an open one shows them as the mouth's inside instead of
-// the lips stretched across it.
-cv::Mat with_dark_mouth(const cv::Mat& texture);
-
-// The right half of frame `frame` of the clip: `height` pixels square, on white. Video frames
+// The right half of frame `frame` of the clip: `height` pixels square, on white, the mouth's
+// inside drawn as mouth_interior.h says (`texture` is paint_mouth_interior's). Video frames
 // without a face show the last tracked frame's expression and pose. Drawn at kSupersampling
 // times the side and averaged down: the texture is four times finer than a 256 px head, and
 // sampled once per pixel its strokes aliased into grain that changed from frame to frame.
