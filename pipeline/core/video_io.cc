@@ -48,7 +48,8 @@ enum End : int32_t {
   kEndUnopened = 1,
   kEndTooManyPixels = 2,
   kEndTooManyFrames = 3,
-  kEndTooLong = 4
+  kEndTooLong = 4,
+  kEndDamaged = 5
 };
 
 bool write_all(int fd, const void* data, size_t size) {
@@ -116,30 +117,37 @@ cv::Mat shrink(const cv::Mat& frame, int max_side) {
     write_all(fd, &last, sizeof last);
     ::_exit(0);
   };
-  cv::VideoCapture capture;
-  if (!capture.open(path.string(), cv::CAP_FFMPEG) || !capture.isOpened()) {
-    const StreamInfo none{0, 0, 0};
-    write_all(fd, &none, sizeof none);
-    end(kEndUnopened);
-  }
-  const StreamInfo info{capture.get(cv::CAP_PROP_FPS),
-                        static_cast<int32_t>(capture.get(cv::CAP_PROP_FRAME_WIDTH)),
-                        static_cast<int32_t>(capture.get(cv::CAP_PROP_FRAME_HEIGHT))};
-  if (!write_all(fd, &info, sizeof info)) ::_exit(1);
-  const double fps = std::isfinite(info.fps) && info.fps >= 1 && info.fps <= 240 ? info.fps : 25.0;
-  cv::Mat frame;
-  for (int count = 0; capture.read(frame);) {
-    if (frame.empty()) continue;
-    if (static_cast<int64_t>(frame.cols) * frame.rows > limits.max_pixels) end(kEndTooManyPixels);
-    if (++count > limits.max_frames) end(kEndTooManyFrames);
-    if (count > limits.max_seconds * fps + 1) end(kEndTooLong);
-    if (frame.type() != CV_8UC3) continue;  // the backend converts to BGR; anything else is odd
-    const cv::Mat small = shrink(frame, options.max_side);
-    const FrameHeader header{small.cols, small.rows};
-    if (!write_all(fd, &header, sizeof header)) ::_exit(1);
-    for (int y = 0; y < small.rows; ++y) {
-      if (!write_all(fd, small.ptr(y), small.cols * 3u)) ::_exit(1);
+  // OpenCV's FFmpeg backend throws on some damaged frames (a cv::Exception from converting the
+  // frame, found by fuzzing): the child then aborted, and the caller read a decoder that stopped.
+  try {
+    cv::VideoCapture capture;
+    if (!capture.open(path.string(), cv::CAP_FFMPEG) || !capture.isOpened()) {
+      const StreamInfo none{0, 0, 0};
+      write_all(fd, &none, sizeof none);
+      end(kEndUnopened);
     }
+    const StreamInfo info{capture.get(cv::CAP_PROP_FPS),
+                          static_cast<int32_t>(capture.get(cv::CAP_PROP_FRAME_WIDTH)),
+                          static_cast<int32_t>(capture.get(cv::CAP_PROP_FRAME_HEIGHT))};
+    if (!write_all(fd, &info, sizeof info)) ::_exit(1);
+    const double fps =
+        std::isfinite(info.fps) && info.fps >= 1 && info.fps <= 240 ? info.fps : 25.0;
+    cv::Mat frame;
+    for (int count = 0; capture.read(frame);) {
+      if (frame.empty()) continue;
+      if (static_cast<int64_t>(frame.cols) * frame.rows > limits.max_pixels) end(kEndTooManyPixels);
+      if (++count > limits.max_frames) end(kEndTooManyFrames);
+      if (count > limits.max_seconds * fps + 1) end(kEndTooLong);
+      if (frame.type() != CV_8UC3) continue;  // the backend converts to BGR; anything else is odd
+      const cv::Mat small = shrink(frame, options.max_side);
+      const FrameHeader header{small.cols, small.rows};
+      if (!write_all(fd, &header, sizeof header)) ::_exit(1);
+      for (int y = 0; y < small.rows; ++y) {
+        if (!write_all(fd, small.ptr(y), small.cols * 3u)) ::_exit(1);
+      }
+    }
+  } catch (const std::exception&) {
+    end(kEndDamaged);
   }
   end(kEndOk);
   ::_exit(0);  // end() exits; this tells the compiler so
@@ -241,6 +249,7 @@ Video read_video_file(const std::filesystem::path& path, const std::string& labe
     }
     if (header.width == 0) {
       if (header.height == kEndUnopened) failure = "could not be opened as a video";
+      if (header.height == kEndDamaged) failure = "could not be decoded (a damaged frame)";
       if (header.height == kEndTooManyPixels) {
         failure = "has frames over " + std::to_string(limits.max_pixels) + " pixels";
         failure_code = ErrorCode::kVideoTooLarge;

@@ -121,6 +121,15 @@ TEST(VideoIoTest, BadFilesAreInvalidVideoAndNeverCrashTheCaller) {
   write_bytes(cut, whole.substr(0, 120));
   EXPECT_EQ(code_of(cut), ErrorCode::kInvalidVideo);
   EXPECT_EQ(code_of(temp_file("missing.webm")), ErrorCode::kInvalidVideo);
+  // Found by fuzzing: a frame OpenCV's backend throws on (the decoding child aborted).
+  try {
+    read_video_file(P3D_SOURCE_DIR "/tests/fuzz/corpus/video/found_damaged_frame.webm", "video",
+                    {});
+    ADD_FAILURE() << "a damaged frame was decoded";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidVideo);
+    EXPECT_NE(std::string(e.what()).find("damaged frame"), std::string::npos) << e.what();
+  }
   // A decoder that overruns its deadline is stopped: the video is refused, the caller goes on.
   VideoDecodeOptions hurried;
   hurried.timeout_seconds = 1e-4;
