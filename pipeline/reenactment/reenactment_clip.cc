@@ -14,13 +14,15 @@
 
 namespace p3d::reenactment {
 
-cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
-                     int height) {
+namespace {
+
+// render_frame with the head's mouth interior made once per clip, not once per frame.
+cv::Mat draw_head(const Rig& rig, const MouthInterior& interior, const cv::Mat& texture,
+                  const Motion& motion, int frame, int height) {
   const int side = kSupersampling * height;
   // The tracked frame shown: the last one at or before `frame`.
   const auto after = std::upper_bound(motion.frames.begin(), motion.frames.end(), frame);
   const size_t k = after == motion.frames.begin() ? 0 : (after - motion.frames.begin()) - 1;
-  const MouthInterior interior = add_mouth_interior(rig.mesh);
   render::Mesh mesh = interior.mesh;
   mesh.vertices = interior.extend(frame_vertices(rig, motion, k));
   // The camera is fixed to the neutral head's box, so that only the head moves.
@@ -42,6 +44,13 @@ cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motio
   return out;
 }
 
+}  // namespace
+
+cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motion, int frame,
+                     int height) {
+  return draw_head(rig, add_mouth_interior(rig.mesh), texture, motion, frame, height);
+}
+
 int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion& motion,
                            const core::Video& video, const std::filesystem::path& path,
                            int height) {
@@ -56,10 +65,12 @@ int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion&
     throw Error(ErrorCode::kInternal, "reenactment: the WebM (VP8) encoder is not available");
   }
   cv::Mat canvas(size, CV_8UC3);
+  const MouthInterior interior = add_mouth_interior(rig.mesh);
   for (int i = 0; i < static_cast<int>(video.frames.size()); ++i) {
     cv::resize(video.frames[i], canvas(cv::Rect(0, 0, left, height)), cv::Size(left, height), 0, 0,
                cv::INTER_AREA);
-    render_frame(rig, texture, motion, i, height).copyTo(canvas(cv::Rect(left, 0, height, height)));
+    draw_head(rig, interior, texture, motion, i, height)
+        .copyTo(canvas(cv::Rect(left, 0, height, height)));
     writer.write(canvas);
   }
   writer.release();
