@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cctype>
 
+#include "proto/ascii.h"
 #include "proto/error.h"
 
 namespace p3d {
@@ -12,12 +13,6 @@ namespace {
 
 [[noreturn]] void bad(const std::string& field, const std::string& message) {
   throw Error(ErrorCode::kInvalidArgument, field + ": " + message);
-}
-
-std::string lower(std::string text) {
-  std::transform(text.begin(), text.end(), text.begin(),
-                 [](char c) { return char(std::tolower(uint8_t(c))); });
-  return text;
 }
 
 bool is_host_name(const std::string& host) {
@@ -35,7 +30,7 @@ HttpUrl parse_http_url(const std::string& text, const std::string& field) {
   }
   HttpUrl url;
   const size_t colon = text.find("://");
-  url.scheme = lower(text.substr(0, colon));
+  url.scheme = ascii_lower(text.substr(0, colon));
   if (colon == std::string::npos || (url.scheme != "http" && url.scheme != "https")) {
     bad(field, "must be an http:// or https:// URL");
   }
@@ -48,7 +43,7 @@ HttpUrl parse_http_url(const std::string& text, const std::string& field) {
   bool has_port = false;
   if (!authority.empty() && authority[0] == '[') {
     const size_t close = authority.find(']');
-    url.host = lower(authority.substr(1, close == std::string::npos ? close : close - 1));
+    url.host = ascii_lower(authority.substr(1, close == std::string::npos ? close : close - 1));
     in6_addr ignored;
     if (close == std::string::npos || inet_pton(AF_INET6, url.host.c_str(), &ignored) != 1) {
       bad(field, "has a malformed [IPv6] host");
@@ -59,7 +54,7 @@ HttpUrl parse_http_url(const std::string& text, const std::string& field) {
     if (has_port) port = rest.substr(1);
   } else {
     const size_t port_at = authority.find(':');
-    url.host = lower(authority.substr(0, port_at));
+    url.host = ascii_lower(authority.substr(0, port_at));
     if (!is_host_name(url.host)) bad(field, "must name a host");
     has_port = port_at != std::string::npos;
     if (has_port) port = authority.substr(port_at + 1);

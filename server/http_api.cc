@@ -15,6 +15,7 @@
 #include "pipeline/core/image_io.h"
 #include "pipeline/core/sha256.h"
 #include "pipeline/core/video_io.h"
+#include "proto/ascii.h"
 #include "proto/error.h"
 #include "proto/http_url.h"
 #include "proto/job.h"
@@ -279,8 +280,7 @@ std::optional<int> preferred_wait(const Request& req) {
       item = item.substr(0, item.find(';'));  // preference parameters do not matter here
       item.erase(std::remove_if(item.begin(), item.end(), [](char c) { return c == ' '; }),
                  item.end());
-      std::transform(item.begin(), item.end(), item.begin(),
-                     [](char c) { return char(std::tolower(uint8_t(c))); });
+      item = ascii_lower(item);
       if (item.rfind("wait=", 0) != 0) continue;
       std::string value = item.substr(5);
       if (value.size() >= 2 && value.front() == '"' && value.back() == '"') {

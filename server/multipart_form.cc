@@ -5,6 +5,7 @@
 #include <map>
 #include <utility>
 
+#include "proto/ascii.h"
 #include "proto/error.h"
 
 namespace p3d::server {
@@ -16,11 +17,6 @@ constexpr const char* kNoName = "a part has no Content-Disposition: form-data wi
 
 [[noreturn]] void malformed(const std::string& why) {
   throw Error(ErrorCode::kBadRequest, "the multipart body is malformed: " + why);
-}
-
-std::string lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
 }
 
 std::string trim(const std::string& s) {
@@ -40,7 +36,7 @@ struct HeaderValue {
 HeaderValue parse_header_value(const std::string& value) {
   HeaderValue out;
   size_t i = value.find(';');
-  out.token = lower(trim(value.substr(0, i)));
+  out.token = ascii_lower(trim(value.substr(0, i)));
   while (i != std::string::npos && i < value.size()) {
     ++i;  // past ';'
     const size_t eq = value.find_first_of("=;", i);
@@ -48,7 +44,7 @@ HeaderValue parse_header_value(const std::string& value) {
       i = eq;
       continue;
     }
-    const std::string name = lower(trim(value.substr(i, eq - i)));
+    const std::string name = ascii_lower(trim(value.substr(i, eq - i)));
     size_t j = value.find_first_not_of(" \t", eq + 1);
     std::string param;
     if (j != std::string::npos && value[j] == '"') {
@@ -77,7 +73,7 @@ void parse_part_headers(const std::string& headers, FormPart& part) {
     start = end + 2;
     const size_t colon = line.find(':');
     if (colon == std::string::npos) malformed("a part's header line has no ':'");
-    const std::string name = lower(trim(line.substr(0, colon)));
+    const std::string name = ascii_lower(trim(line.substr(0, colon)));
     const std::string value = trim(line.substr(colon + 1));
     if (name == "content-disposition") {
       const HeaderValue disposition = parse_header_value(value);
