@@ -23,8 +23,12 @@ using core::seconds_since;
 using Clock = std::chrono::steady_clock;
 
 // The head is feathered into the warped photo over this share of the face's width, inside
-// its outline: the rim's texels are the least reliable of the texture (rim_fill.h).
-constexpr double kFeatherFraction = 0.04;
+// its outline: the rim's texels are the least reliable of the texture (rim_fill.h). At 0.04 the
+// stylized face stood out as a mask with an edge (Unsplash x Van Gogh). On the 12 dev pairs
+// 0.06 left the bust's seam no steeper than the texture nearby on 10 (0.04: 8) and the
+// picture's style no worse than plain 2D STROTSS on 6 (3); 0.08 gained one seam more but began
+// to leave the shape behind where it changes most (README, "The whole portrait").
+constexpr double kFeatherFraction = 0.06;
 
 void require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, message);
