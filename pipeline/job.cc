@@ -138,7 +138,7 @@ json animate(const reenactment::Rig& rig, const cv::Mat& texture, const Driving&
   writer.bytes("model.glb", exporter::glb_bytes(interior.mesh, animated_texture, glb));
   // The encoder writes a file: a scratch name beside the artifacts, then published whole.
   const std::filesystem::path scratch = writer.scratch_path("reenactment.webm");
-  const int width = reenactment::write_reenactment_clip(rig, animated_texture, motion,
+  const int width = reenactment::write_reenactment_clip(rig, interior, animated_texture, motion,
                                                         driving.video, scratch, kClipHeight);
   writer.publish_file(scratch, "reenactment.webm");
   json record = motion.summary();

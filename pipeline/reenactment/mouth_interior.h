@@ -6,8 +6,9 @@
 // the patch runs the mouth from corner to corner, down it the gap from upper lip to lower lip.
 // A closed mouth hides the fill (it has no area); an opening one shows teeth first, then the
 // throat. The face mesh read a thin dark gap as lips pressed together: with teeth the stylized
-// head's mouth opening follows a softly speaking clip better (mouth r 0.69 to 0.8 on a shared
-// clip), and a wide-open mouth as well as before. Torch-free.
+// head's mouth opening followed a softly speaking shared clip better on the results they were
+// chosen on (Obama x Mona Lisa, mouth r 0.69 to 0.79), not on two others (README); they are
+// kept because an open mouth looks like one. Torch-free.
 
 #include <vector>
 

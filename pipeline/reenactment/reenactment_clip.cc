@@ -16,7 +16,7 @@ namespace p3d::reenactment {
 
 namespace {
 
-// render_frame with the head's mouth interior made once per clip, not once per frame.
+// render_frame with the head's mouth interior made by the caller, once per clip.
 cv::Mat draw_head(const Rig& rig, const MouthInterior& interior, const cv::Mat& texture,
                   const Motion& motion, int frame, int height) {
   const int side = kSupersampling * height;
@@ -51,9 +51,9 @@ cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motio
   return draw_head(rig, add_mouth_interior(rig.mesh), texture, motion, frame, height);
 }
 
-int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion& motion,
-                           const core::Video& video, const std::filesystem::path& path,
-                           int height) {
+int write_reenactment_clip(const Rig& rig, const MouthInterior& interior, const cv::Mat& texture,
+                           const Motion& motion, const core::Video& video,
+                           const std::filesystem::path& path, int height) {
   height += height % 2;  // VP8 wants even sides
   const cv::Mat& first = video.frames.front();
   int left = std::max(2, static_cast<int>(std::lround(double(height) * first.cols / first.rows)));
@@ -65,7 +65,6 @@ int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion&
     throw Error(ErrorCode::kInternal, "reenactment: the WebM (VP8) encoder is not available");
   }
   cv::Mat canvas(size, CV_8UC3);
-  const MouthInterior interior = add_mouth_interior(rig.mesh);
   for (int i = 0; i < static_cast<int>(video.frames.size()); ++i) {
     cv::resize(video.frames[i], canvas(cv::Rect(0, 0, left, height)), cv::Size(left, height), 0, 0,
                cv::INTER_AREA);

@@ -10,6 +10,7 @@
 
 #include "pipeline/core/video_io.h"
 #include "pipeline/reenactment/motion.h"
+#include "pipeline/reenactment/mouth_interior.h"
 
 namespace p3d::reenactment {
 
@@ -23,9 +24,11 @@ cv::Mat render_frame(const Rig& rig, const cv::Mat& texture, const Motion& motio
                      int height);
 
 // Encodes the clip into `path` (a .webm file) and returns its width; the head is the right-most
-// `height` x `height` square. Throws p3d::Error(kInternal) when the encoder is unavailable.
-int write_reenactment_clip(const Rig& rig, const cv::Mat& texture, const Motion& motion,
-                           const core::Video& video, const std::filesystem::path& path,
-                           int height = 256);
+// `height` x `height` square, drawn as render_frame draws it, with `interior` (the job's own,
+// add_mouth_interior(rig.mesh), made once for the model and the clip). Throws
+// p3d::Error(kInternal) when the encoder is unavailable.
+int write_reenactment_clip(const Rig& rig, const MouthInterior& interior, const cv::Mat& texture,
+                           const Motion& motion, const core::Video& video,
+                           const std::filesystem::path& path, int height = 256);
 
 }  // namespace p3d::reenactment
