@@ -524,11 +524,12 @@ components:
           type: number
           minimum: 0
           maximum: 10
-          default: 1
+          default: 0.25
           description: >-
             How strongly the portrait's face keeps the stylized head drawn into it (a perceptual
             term towards it, paper section 6.4); 0 lets the whole-picture style repaint the face
-            too.
+            too, and the face's shape and likeness go with it. Above the default the head holds
+            the rest of the picture back from the style.
         bust:
           type: boolean
           default: true

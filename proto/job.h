@@ -36,9 +36,10 @@ struct JobParams {
   std::optional<FaceBox> content_box;
   std::optional<FaceBox> style_box;
   // The whole portrait (portrait.png): made by default; its guide's weight (kWeightRange) pulls
-  // the picture's face towards the stylized head rendered into it.
+  // the picture's face towards the stylized head rendered into it. 0.25, not 1: at 1 the guide
+  // held the whole picture back from the style (README, "The whole portrait").
   bool portrait = true;
-  double portrait_guide_weight = 1.0;
+  double portrait_guide_weight = 0.25;
   // The bust (portrait.glb, portrait_views.png): the portrait's person as one mesh; needs the
   // portrait.
   bool bust = true;

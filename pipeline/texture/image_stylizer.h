@@ -24,7 +24,7 @@ struct ImageStyleOptions {
   int resample_every = 10;
   double style_weight = 1.0;    // user scale, as TextureStageOptions
   double content_weight = 1.0;  // user scale, as TextureStageOptions
-  double guide_weight = 1.0;    // the guide term's weight (0 = off)
+  double guide_weight = 0.25;   // the guide term's weight (0 = off), the job's default
   double learning_rate = 0.01;
   uint64_t seed = 0;
   std::string feature_net;  // as TextureStageOptions
