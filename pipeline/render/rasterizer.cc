@@ -86,10 +86,23 @@ RenderBuffers render(const Mesh& mesh, const Camera& camera, const RenderOptions
   out.triangle = cv::Mat(camera.height, camera.width, CV_32S, cv::Scalar(-1));
   const double tw = options.texture_width, th = options.texture_height;
   const float inv_samples = 1.0f / static_cast<float>(ss * ss);
+  const auto connected = [&](int f, int g) {
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        if (mesh.faces(f, i) == mesh.faces(g, j)) return true;
+      }
+    }
+    return false;
+  };
+  struct Sample {
+    int face;
+    double u, v;
+  };
+  std::vector<Sample> samples;
+  samples.reserve(static_cast<size_t>(ss * ss));
   for (int y = 0; y < camera.height; ++y) {
     for (int x = 0; x < camera.width; ++x) {
-      int hits = 0;
-      double u_sum = 0, v_sum = 0;
+      samples.clear();
       float nearest = std::numeric_limits<float>::infinity();
       int nearest_tri = -1;
       for (int sy = 0; sy < ss; ++sy) {
@@ -101,21 +114,32 @@ RenderBuffers render(const Mesh& mesh, const Camera& camera, const RenderOptions
           const int fx = x * ss + sx;
           const int f = tri_row[fx];
           if (f < 0) continue;
-          ++hits;
           const double wb = bary_row[fx][0], wc = bary_row[fx][1], wa = 1.0 - wb - wc;
           const int a = mesh.faces(f, 0), b = mesh.faces(f, 1), c = mesh.faces(f, 2);
-          u_sum += wa * mesh.uv(a, 0) + wb * mesh.uv(b, 0) + wc * mesh.uv(c, 0);
-          v_sum += wa * mesh.uv(a, 1) + wb * mesh.uv(b, 1) + wc * mesh.uv(c, 1);
+          samples.push_back({f, wa * mesh.uv(a, 0) + wb * mesh.uv(b, 0) + wc * mesh.uv(c, 0),
+                             wa * mesh.uv(a, 1) + wb * mesh.uv(b, 1) + wc * mesh.uv(c, 1)});
           if (depth_row[fx] < nearest) {
             nearest = depth_row[fx];
             nearest_tri = f;
           }
         }
       }
-      if (hits == 0) continue;
+      if (samples.empty()) continue;
+      // The texel coordinates come from the nearest surface only: samples of faces that share
+      // no vertex with the nearest one lie across an occluding edge or the mouth's own patch,
+      // and a mean with theirs addressed texels between the two (a dark line along the nose
+      // where its side hides the cheek).
+      double u_sum = 0, v_sum = 0;
+      int used = 0;
+      for (const Sample& sample : samples) {
+        if (sample.face != nearest_tri && !connected(sample.face, nearest_tri)) continue;
+        u_sum += sample.u;
+        v_sum += sample.v;
+        ++used;
+      }
       out.uv.at<cv::Vec2f>(y, x) =
-          cv::Vec2f(static_cast<float>(u_sum / hits * tw), static_cast<float>(v_sum / hits * th));
-      out.coverage.at<float>(y, x) = static_cast<float>(hits) * inv_samples;
+          cv::Vec2f(static_cast<float>(u_sum / used * tw), static_cast<float>(v_sum / used * th));
+      out.coverage.at<float>(y, x) = static_cast<float>(samples.size()) * inv_samples;
       out.depth.at<float>(y, x) = nearest;
       out.triangle.at<int>(y, x) = nearest_tri;
     }

@@ -32,7 +32,8 @@ struct RenderOptions {
 
 struct RenderBuffers {
   // CV_32FC2: texel coordinates (u * texture_width, v * texture_height), averaged over the
-  // covered samples of the pixel; texel (i, j) spans [i, i + 1) x [j, j + 1), so its centre is
+  // pixel's samples on the nearest surface (the nearest sample's face and the faces sharing a
+  // vertex with it); texel (i, j) spans [i, i + 1) x [j, j + 1), so its centre is
   // (i + 0.5, j + 0.5). Zero where nothing is covered.
   cv::Mat uv;
   cv::Mat coverage;  // CV_32F in [0, 1]: fraction of the pixel's samples that hit the mesh

@@ -85,6 +85,22 @@ TEST(RasterizerTest, NearerSurfaceWinsAndBackFacesCanBeCulled) {
             0);
 }
 
+TEST(RasterizerTest, AnEdgePixelTakesItsTexelsFromTheNearerSurfaceOnly) {
+  // Pixel 5 spans x in [4.5, 5.5]; with 4x4 samples half of them hit the near square (from
+  // x = 5) and half the far one behind it. Its texels are the near square's, u = (x - 5) / 10 at
+  // x = 5.125 and 5.375, not a mean with the far square's u = x / 10 (25 texels, a texel of
+  // neither surface).
+  const Mesh m = concat(square(0, 0, 10, 10, 9.0), square(5, 0, 15, 10, 1.0));
+  RenderOptions options;
+  options.supersample = 4;
+  options.texture_width = 100;
+  const RenderBuffers b = render(m, photo_camera(20, 20), options);
+  EXPECT_FLOAT_EQ(b.coverage.at<float>(5, 5), 1.0f);
+  EXPECT_NEAR(b.uv.at<cv::Vec2f>(5, 5)[0], 0.025 * 100, 1e-3);
+  // Inside the far square's visible part, its own two faces still average together.
+  EXPECT_NEAR(b.uv.at<cv::Vec2f>(5, 2)[0], 0.2 * 100, 1e-3);
+}
+
 TEST(RasterizerTest, BarycentricsInterpolateThePosition) {
   Mesh m;
   m.vertices.resize(3, 3);
