@@ -72,18 +72,31 @@ RenderBuffers render(const Mesh& mesh, const Camera& camera, const RenderOptions
     throw Error(ErrorCode::kInvalidArgument, "render: texture size must be positive");
   }
   const int ss = options.supersample;
-  Vertices screen = project(camera, mesh.vertices);
-  // Sample k of pixel i sits at i - 0.5 + (k + 0.5) / ss; on the fine grid that is i * ss + k.
-  screen.leftCols(2) = ((screen.leftCols(2).array() + 0.5) * ss - 0.5).matrix();
-  const SampleBuffers fine =
-      rasterize(screen, mesh.faces, camera.width * ss, camera.height * ss, options.cull_back_faces);
-
   RenderBuffers out;
   out.uv = cv::Mat(camera.height, camera.width, CV_32FC2, cv::Scalar::all(0));
   out.coverage = cv::Mat(camera.height, camera.width, CV_32F, cv::Scalar(0));
   out.depth = cv::Mat(camera.height, camera.width, CV_32F,
                       cv::Scalar(std::numeric_limits<float>::infinity()));
   out.triangle = cv::Mat(camera.height, camera.width, CV_32S, cv::Scalar(-1));
+  if (mesh.vertices.rows() == 0) return out;
+
+  Vertices screen = project(camera, mesh.vertices);
+  // Only the pixels under the mesh's screen box are sampled: a head fills a fraction of most
+  // views, and the fine buffers of a whole view cost more to allocate and scan than to fill.
+  const double pad = 1.0;
+  const int x0 = std::max(0, static_cast<int>(std::floor(screen.col(0).minCoeff() - pad)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(screen.col(1).minCoeff() - pad)));
+  const int x1 =
+      std::min(camera.width - 1, static_cast<int>(std::ceil(screen.col(0).maxCoeff() + pad)));
+  const int y1 =
+      std::min(camera.height - 1, static_cast<int>(std::ceil(screen.col(1).maxCoeff() + pad)));
+  if (x0 > x1 || y0 > y1) return out;
+  // Sample k of pixel i sits at i - 0.5 + (k + 0.5) / ss; on the fine grid of the box that is
+  // (i - x0) * ss + k.
+  screen.col(0) = ((screen.col(0).array() - x0 + 0.5) * ss - 0.5).matrix();
+  screen.col(1) = ((screen.col(1).array() - y0 + 0.5) * ss - 0.5).matrix();
+  const SampleBuffers fine = rasterize(screen, mesh.faces, (x1 - x0 + 1) * ss, (y1 - y0 + 1) * ss,
+                                       options.cull_back_faces);
   const double tw = options.texture_width, th = options.texture_height;
   const float inv_samples = 1.0f / static_cast<float>(ss * ss);
   const auto connected = [&](int f, int g) {
@@ -94,52 +107,49 @@ RenderBuffers render(const Mesh& mesh, const Camera& camera, const RenderOptions
     }
     return false;
   };
-  struct Sample {
-    int face;
-    double u, v;
-  };
-  std::vector<Sample> samples;
-  samples.reserve(static_cast<size_t>(ss * ss));
-  for (int y = 0; y < camera.height; ++y) {
-    for (int x = 0; x < camera.width; ++x) {
-      samples.clear();
+  for (int y = y0; y <= y1; ++y) {
+    for (int x = x0; x <= x1; ++x) {
       float nearest = std::numeric_limits<float>::infinity();
-      int nearest_tri = -1;
+      int nearest_tri = -1, covered = 0;
       for (int sy = 0; sy < ss; ++sy) {
-        const int fy = y * ss + sy;
+        const int fy = (y - y0) * ss + sy;
         const int* tri_row = fine.triangle.ptr<int>(fy);
-        const cv::Vec2f* bary_row = fine.barycentric.ptr<cv::Vec2f>(fy);
         const float* depth_row = fine.depth.ptr<float>(fy);
         for (int sx = 0; sx < ss; ++sx) {
-          const int fx = x * ss + sx;
-          const int f = tri_row[fx];
-          if (f < 0) continue;
-          const double wb = bary_row[fx][0], wc = bary_row[fx][1], wa = 1.0 - wb - wc;
-          const int a = mesh.faces(f, 0), b = mesh.faces(f, 1), c = mesh.faces(f, 2);
-          samples.push_back({f, wa * mesh.uv(a, 0) + wb * mesh.uv(b, 0) + wc * mesh.uv(c, 0),
-                             wa * mesh.uv(a, 1) + wb * mesh.uv(b, 1) + wc * mesh.uv(c, 1)});
+          const int fx = (x - x0) * ss + sx;
+          if (tri_row[fx] < 0) continue;
+          ++covered;
           if (depth_row[fx] < nearest) {
             nearest = depth_row[fx];
-            nearest_tri = f;
+            nearest_tri = tri_row[fx];
           }
         }
       }
-      if (samples.empty()) continue;
+      if (covered == 0) continue;
       // The texel coordinates come from the nearest surface only: samples of faces that share
       // no vertex with the nearest one lie across an occluding edge or the mouth's own patch,
-      // and a mean with theirs addressed texels between the two (a dark line along the nose
-      // where its side hides the cheek).
+      // and a mean with theirs addressed texels of neither (a dotted dark line under the
+      // nostrils, where the nose hides the cheek).
       double u_sum = 0, v_sum = 0;
       int used = 0;
-      for (const Sample& sample : samples) {
-        if (sample.face != nearest_tri && !connected(sample.face, nearest_tri)) continue;
-        u_sum += sample.u;
-        v_sum += sample.v;
-        ++used;
+      for (int sy = 0; sy < ss; ++sy) {
+        const int fy = (y - y0) * ss + sy;
+        const int* tri_row = fine.triangle.ptr<int>(fy);
+        const cv::Vec2f* bary_row = fine.barycentric.ptr<cv::Vec2f>(fy);
+        for (int sx = 0; sx < ss; ++sx) {
+          const int fx = (x - x0) * ss + sx;
+          const int f = tri_row[fx];
+          if (f < 0 || (f != nearest_tri && !connected(f, nearest_tri))) continue;
+          const double wb = bary_row[fx][0], wc = bary_row[fx][1], wa = 1.0 - wb - wc;
+          const int a = mesh.faces(f, 0), b = mesh.faces(f, 1), c = mesh.faces(f, 2);
+          u_sum += wa * mesh.uv(a, 0) + wb * mesh.uv(b, 0) + wc * mesh.uv(c, 0);
+          v_sum += wa * mesh.uv(a, 1) + wb * mesh.uv(b, 1) + wc * mesh.uv(c, 1);
+          ++used;
+        }
       }
       out.uv.at<cv::Vec2f>(y, x) =
           cv::Vec2f(static_cast<float>(u_sum / used * tw), static_cast<float>(v_sum / used * th));
-      out.coverage.at<float>(y, x) = static_cast<float>(samples.size()) * inv_samples;
+      out.coverage.at<float>(y, x) = static_cast<float>(covered) * inv_samples;
       out.depth.at<float>(y, x) = nearest;
       out.triangle.at<int>(y, x) = nearest_tri;
     }

@@ -101,6 +101,28 @@ TEST(RasterizerTest, AnEdgePixelTakesItsTexelsFromTheNearerSurfaceOnly) {
   EXPECT_NEAR(b.uv.at<cv::Vec2f>(5, 2)[0], 0.2 * 100, 1e-3);
 }
 
+TEST(RasterizerTest, AMeshPartlyOutsideTheViewIsClippedAndOneOutsideLeavesItEmpty) {
+  // Only the mesh's screen box is sampled: the box must start at the view's edge for a mesh
+  // that crosses it, and its offset must not shift the texels of the pixels it covers.
+  const Mesh m = square(-5.0, 3.0, 12.0, 25.0, 7.0);
+  RenderOptions options;
+  options.supersample = 4;
+  options.texture_width = 170;
+  const RenderBuffers b = render(m, photo_camera(20, 20), options);
+  EXPECT_FLOAT_EQ(b.coverage.at<float>(19, 0), 1.0f);
+  EXPECT_FLOAT_EQ(b.coverage.at<float>(8, 12), 0.5f);
+  EXPECT_FLOAT_EQ(b.coverage.at<float>(8, 13), 0.0f);
+  EXPECT_FLOAT_EQ(b.coverage.at<float>(3, 0), 0.5f);
+  EXPECT_FLOAT_EQ(b.coverage.at<float>(2, 0), 0.0f);
+  // u = (x + 5) / 17, in texels of a 170-wide texture.
+  EXPECT_NEAR(b.uv.at<cv::Vec2f>(8, 0)[0], 50.0, 1e-3);
+  EXPECT_NEAR(b.uv.at<cv::Vec2f>(8, 7)[0], 120.0, 1e-3);
+
+  const RenderBuffers outside = render(square(30, 30, 40, 40, 7.0), photo_camera(20, 20));
+  EXPECT_EQ(cv::countNonZero(outside.coverage), 0);
+  EXPECT_EQ(cv::countNonZero(outside.triangle + 1), 0);
+}
+
 TEST(RasterizerTest, BarycentricsInterpolateThePosition) {
   Mesh m;
   m.vertices.resize(3, 3);
