@@ -7,6 +7,7 @@ add_library(p3d_geometry_core
   face_topology.cc
   laplacian_deformer.cc
   rim_fill.cc
+  turn_search.cc
 )
 target_include_directories(p3d_geometry_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_geometry_core

@@ -1,13 +1,13 @@
 #include "pipeline/geometry/pose_refinement.h"
 
-#include <algorithm>
-#include <cmath>
+#include <optional>
 
 #include <Eigen/Geometry>
 
 #include "pipeline/face/mirror.h"
 #include "pipeline/geometry/canonical_texture.h"
 #include "pipeline/geometry/face_topology.h"
+#include "pipeline/geometry/turn_search.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
 #include "proto/error.h"
@@ -20,9 +20,6 @@ namespace {
 constexpr int kLookSize = 256;
 constexpr double kLookFill = 0.6;
 constexpr int kLookTexture = 256;
-// A residual turn below this ends the refinement; no refinement changes yaw or roll by more.
-constexpr double kSettledDeg = 0.25;
-constexpr double kMaxChangeDeg = 25;
 
 render::Mesh coarse_mesh(const face::Mesh468& points) {
   static const FaceTopology topology = load_face_topology();
@@ -53,44 +50,43 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
   face::FaceOptions look;
   look.label = "frontalised face";
   look.method = face::Method::kBlazeface;
-  double yaw = out.initial.yaw_deg, roll = out.initial.roll_deg;
-  const auto set_turn = [&] {
-    out.turn = out.initial;
-    out.turn.rotation = face::head_rotation(yaw, 0, roll);
-    face::set_angles(out.turn);
+  const auto turn_of = [&](const Turn& turn) {
+    face::HeadPose pose = out.initial;
+    pose.rotation = face::head_rotation(turn.yaw_deg, 0, turn.roll_deg);
+    face::set_angles(pose);
+    return pose;
   };
-  set_turn();
-  for (int round = 0; round < max_rounds; ++round) {
+  const LookFn look_at = [&](const Turn& estimate) -> std::optional<Turn> {
+    const face::HeadPose turn = turn_of(estimate);
     render::Mesh frontal = in_image;
-    const Eigen::Matrix3d back = out.turn.rotation.transpose();
+    const Eigen::Matrix3d back = turn.rotation.transpose();
     for (Eigen::Index i = 0; i < frontal.vertices.rows(); ++i) {
       frontal.vertices.row(i) =
-          (back * (in_image.vertices.row(i).transpose() - out.turn.centre) + out.turn.centre)
-              .transpose();
+          (back * (in_image.vertices.row(i).transpose() - turn.centre) + turn.centre).transpose();
     }
     const render::Camera camera =
         render::orbit_camera(frontal, 0, 0, kLookSize, kLookSize, kLookFill);
     const cv::Mat picture = render::shade(render::render(frontal, camera, render_options), texture,
                                           cv::Scalar::all(255));
-    face::HeadPose seen;
     try {
-      seen =
+      const face::HeadPose seen =
           face::estimate_head_pose(face::analyze_with_mirror(analyzer, picture, look).face.mesh468);
+      return Turn{seen.yaw_deg, seen.roll_deg};
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kNoFace) throw;
-      break;
+      return std::nullopt;
     }
-    out.residual_deg = std::max(std::abs(seen.yaw_deg), std::abs(seen.roll_deg));
-    if (out.residual_deg < kSettledDeg) break;
-    yaw = std::clamp(yaw + seen.yaw_deg, out.initial.yaw_deg - kMaxChangeDeg,
-                     out.initial.yaw_deg + kMaxChangeDeg);
-    roll = std::clamp(roll + seen.roll_deg, out.initial.roll_deg - kMaxChangeDeg,
-                      out.initial.roll_deg + kMaxChangeDeg);
-    set_turn();
-    ++out.rounds;
-  }
+  };
+  TurnSearchOptions search_options;
+  search_options.max_rounds = max_rounds;
+  const TurnSearch search =
+      search_turn(Turn{out.initial.yaw_deg, out.initial.roll_deg}, look_at, search_options);
+  out.turn = turn_of(search.turn);
+  out.rounds = search.rounds;
+  out.residual_deg = search.residual_deg;
   out.pose = out.initial;
-  out.pose.rotation = face::head_rotation(yaw, out.initial.pitch_deg, roll);
+  out.pose.rotation =
+      face::head_rotation(search.turn.yaw_deg, out.initial.pitch_deg, search.turn.roll_deg);
   face::set_angles(out.pose);
   return out;
 }

@@ -21,12 +21,13 @@ struct PoseRefinement {
   face::HeadPose turn;      // what frontalising takes out: pose without its pitch
   face::HeadPose initial;   // the face mesh's own estimate
   int rounds = 0;           // rounds that changed the estimate
-  double residual_deg = 0;  // the turn the last look still saw
+  double residual_deg = 0;  // the turn still seen in the kept estimate's picture
 };
 
-// `mesh` is the face's 468-point mesh on `image` (8-bit BGR). A round whose picture shows no face
-// ends the refinement with the estimate so far; the refinement changes yaw and roll by at most
-// 25 degrees each (a look at a badly drawn face must not spin the head).
+// `mesh` is the face's 468-point mesh on `image` (8-bit BGR). The rounds follow search_turn
+// (turn_search.h): a round whose picture shows no face, or a look that undoes the rounds before,
+// ends the refinement at the estimate whose picture read most frontal; yaw and roll change by at
+// most 10 degrees each (a look at a badly drawn face must not spin the head).
 PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
                                 const face::Mesh468& mesh, int max_rounds = 4);
 
