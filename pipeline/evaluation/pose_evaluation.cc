@@ -118,6 +118,18 @@ double mirror_rms(const render::Mesh& a, const render::Mesh& b) {
   return std::sqrt(sum / a.vertices.rows()) / width;
 }
 
+double shape_rms(const render::Mesh& a, const render::Mesh& b) {
+  if (a.vertices.rows() != b.vertices.rows() || b.vertices.rows() == 0) {
+    throw Error(ErrorCode::kInvalidArgument, "shape_rms: the meshes differ in size");
+  }
+  const render::Vertices ca = a.vertices.rowwise() - a.vertices.colwise().mean();
+  const render::Vertices cb = b.vertices.rowwise() - b.vertices.colwise().mean();
+  const double size_a = ca.norm(), size_b = cb.norm();
+  const double scale = size_a > 0 ? size_b / size_a : 1.0;
+  const double width = b.vertices.col(0).maxCoeff() - b.vertices.col(0).minCoeff();
+  return (scale * ca - cb).norm() / std::sqrt(static_cast<double>(b.vertices.rows())) / width;
+}
+
 double yaw_proxy(const Landmarks68& p) {
   const double eyes = distance(p[36], p[45]);
   if (!(eyes > 0)) throw Error(ErrorCode::kInvalidArgument, "yaw proxy: eye corners coincide");
@@ -234,6 +246,9 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
         row["mirror_rms_of_face_width"] = mirror_rms(meshes[c.mirror_of], geo.mesh);
       }
       meshes[c.name] = geo.mesh;
+      if (c.kind == "synthetic_content") {
+        row["shape_rms_of_face_width"] = shape_rms(geo.mesh, frontal.mesh);
+      }
       cv::Mat render = m.value("found", false)
                            ? pipeline::draw_landmarks(view.image, m["landmarks"].get<Landmarks68>())
                            : view.image.clone();
@@ -265,10 +280,17 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
         (row.contains("frontal") ? row["frontal"].dump() : row["error"].dump()));
     rows.push_back(row);
   }
-  double worst_mirror = 0;
+  double worst_mirror = 0, worst_shape = 0, shape_sum = 0;
+  int shapes = 0;
   for (const json& row : rows) {
     if (row.contains("mirror_rms_of_face_width")) {
       worst_mirror = std::max(worst_mirror, row["mirror_rms_of_face_width"].get<double>());
+    }
+    if (row.contains("shape_rms_of_face_width")) {
+      const double e = row["shape_rms_of_face_width"].get<double>();
+      worst_shape = std::max(worst_shape, e);
+      shape_sum += e;
+      ++shapes;
     }
   }
   json report = {
@@ -281,7 +303,9 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
       {"cases", rows},
       {"passed", passed},
       {"measured", measured},
-      {"worst_mirror_rms_of_face_width", worst_mirror}};
+      {"worst_mirror_rms_of_face_width", worst_mirror},
+      {"synthetic_shape_rms_of_face_width",
+       {{"mean", shapes ? shape_sum / shapes : 0.0}, {"worst", worst_shape}, {"cases", shapes}}}};
   fs::create_directories(options.out_dir);
   std::ofstream(options.out_dir / "eval_pose.json") << report.dump(1) << "\n";
   if (!strips.empty()) {
@@ -326,6 +350,15 @@ std::string pose_summary_table(const json& report) {
                 report["passed"].get<int>(), report["measured"].get<int>(),
                 100 * report["worst_mirror_rms_of_face_width"].get<double>());
   out += line;
+  if (report.contains("synthetic_shape_rms_of_face_width")) {
+    const json& shape = report["synthetic_shape_rms_of_face_width"];
+    std::snprintf(line, sizeof line,
+                  "synthetic photos against the frontal photo's mesh: shape RMS mean %.2f %%, "
+                  "worst %.2f %% of the face width (%d cases)\n",
+                  100 * shape["mean"].get<double>(), 100 * shape["worst"].get<double>(),
+                  shape["cases"].get<int>());
+    out += line;
+  }
   return out;
 }
 

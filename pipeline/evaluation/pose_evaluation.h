@@ -7,7 +7,8 @@
 // stage runs and its frontal render (views/0.png's camera, the photo's texture) is measured by
 // landmarks detected on it: the yaw proxy and the jaw balance below. Mirror consistency: the
 // deformed mesh of a case and of its mirror case, one mirrored, RMS over vertices / face width.
-// Torch-free interface.
+// Shape error: a synthetic photo's deformed mesh against the frontal photo's (the same face and
+// artwork, so the ideal result is the same mesh). Torch-free interface.
 
 #include <filesystem>
 #include <functional>
@@ -38,6 +39,10 @@ inline constexpr double kJawBalanceLow = 0.45, kJawBalanceHigh = 0.55;
 // its mirror vertex of the UV layout), both centred, over the width of `a`: 0 when `b` is the
 // mirror image of `a`.
 double mirror_rms(const render::Mesh& a, const render::Mesh& b);
+
+// RMS distance between two meshes of one layout, both centred and `a` scaled to `b`'s RMS
+// radius, over the width of `b`: how far a result is from the reference shape, turn included.
+double shape_rms(const render::Mesh& a, const render::Mesh& b);
 
 // Landmarks on a frontal render and the measures from them ("found": false without a face).
 nlohmann::json measure_frontal_render(const cv::Mat& render);

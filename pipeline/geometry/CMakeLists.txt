@@ -8,6 +8,7 @@ add_library(p3d_geometry_core
   laplacian_deformer.cc
   rim_fill.cc
   turn_search.cc
+  unseen_side.cc
 )
 target_include_directories(p3d_geometry_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_geometry_core

@@ -12,6 +12,7 @@
 #include "pipeline/geometry/face_topology.h"
 #include "pipeline/geometry/laplacian_deformer.h"
 #include "pipeline/geometry/pose_refinement.h"
+#include "pipeline/geometry/unseen_side.h"
 #include "pipeline/translation/landmark_translator.h"
 #include "pipeline/translation/mouth_order.h"
 #include "proto/error.h"
@@ -165,12 +166,13 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
   });
   DenseTopology& dense = dense_topology(options.subdivisions);
   step("mesh", [&] {
-    result.content_mesh =
-        dense_face_mesh(dense.subdivision, dense.topology.uv, to_vertices(points468));
-    // Subdivision is affine, so turning the dense mesh equals subdividing the turned points.
-    result.content_mesh_canonical = result.content_mesh;
-    result.content_mesh_canonical.vertices =
-        turn(result.content_mesh.vertices, result.content.turn, true);
+    const render::Vertices in_photo = to_vertices(points468);
+    result.content_mesh = dense_face_mesh(dense.subdivision, dense.topology.uv, in_photo);
+    const render::Mesh coarse{in_photo, dense.topology.faces, dense.topology.uv};
+    const render::Vertices canonical = fill_unseen_side(
+        coarse, turn(in_photo, result.content.turn, true), face::mesh_mirror_table());
+    result.content_mesh_canonical =
+        dense_face_mesh(dense.subdivision, dense.topology.uv, canonical);
     result.landmark_vertices = landmark_vertices(result.content_mesh_canonical,
                                                  dense.topology.vtx68, result.content.frontal);
   });
