@@ -71,7 +71,9 @@ struct GeometryResult {
   std::string translation;         // "network" or "linear"
   translation::MouthOrderReport mouth_order;  // inner lips the translation crossed, uncrossed
   render::Mesh content_mesh;                  // the photo's dense face mesh, photo frame (mesh.h)
-  render::Mesh content_mesh_canonical;        // the same mesh in the canonical frame
+  // The same mesh in the canonical frame, the side the photo hardly sees shaped like the seen
+  // one (unseen_side.h).
+  render::Mesh content_mesh_canonical;
   render::Mesh
       mesh;  // content_mesh_canonical deformed towards l_z (same faces and UVs): the result
   LandmarkVertices landmark_vertices{};  // vertex of each landmark (jaw on the silhouette)
