@@ -68,12 +68,18 @@ TEST(GeometryStageTest, PhotoAndArtworkGiveADeformedTexturedMesh) {
   const GeometryResult none = run_geometry(content, style, options);
   EXPECT_LT((none.mesh.vertices - none.content_mesh_canonical.vertices).cwiseAbs().maxCoeff(),
             1e-6);
-  // The canonical frame is the photo's turned about the head: the same mesh, rigidly moved.
-  EXPECT_LT(
-      (canonical_to_photo(none, none.content_mesh_canonical.vertices) - none.content_mesh.vertices)
-          .cwiseAbs()
-          .maxCoeff(),
-      1e-6);
+  // The canonical frame is the photo's turned about the head: the same mesh, rigidly moved,
+  // except the few points of the side the photo sees less squarely, which take the seen side's
+  // shape (unseen_side.h), by a little on this near-frontal photo.
+  const render::Vertices moved =
+      canonical_to_photo(none, none.content_mesh_canonical.vertices) - none.content_mesh.vertices;
+  const Eigen::Index n = moved.rows();
+  int rigid = 0;
+  for (Eigen::Index i = 0; i < n; ++i) rigid += moved.row(i).norm() < 1e-6;
+  const double width =
+      none.content_mesh.vertices.col(0).maxCoeff() - none.content_mesh.vertices.col(0).minCoeff();
+  EXPECT_GT(rigid, n / 2);
+  EXPECT_LT(moved.rowwise().norm().maxCoeff(), 0.05 * width);
   options.scale = 3;
   EXPECT_THROW(run_geometry(content, style, options), Error);
 }
