@@ -20,7 +20,7 @@ struct PoseRefinement {
   face::HeadPose pose;      // refined yaw and roll, the face mesh's pitch
   face::HeadPose turn;      // what frontalising takes out: pose without its pitch
   face::HeadPose initial;   // the face mesh's own estimate
-  int rounds = 0;           // rounds that changed the estimate
+  int rounds = 0;           // corrections made, one the search went back on included
   double residual_deg = 0;  // the turn still seen in the kept estimate's picture
 };
 
