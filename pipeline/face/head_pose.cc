@@ -159,20 +159,6 @@ Mesh468 frontalize(const Mesh468& mesh, const HeadPose& pose) {
   return out;
 }
 
-Landmarks68 frontalize_landmarks(const FaceAnalyzer& analyzer, const Landmarks68& landmarks,
-                                 const Mesh468& mesh, const HeadPose& pose) {
-  const Landmarks68 on_mesh = analyzer.mesh_to_landmarks68(mesh);
-  Landmarks68 frontal = analyzer.mesh_to_landmarks68(frontalize(mesh, pose));
-  const Eigen::Matrix3d back = pose.rotation.transpose();
-  for (size_t i = 0; i < frontal.size() && i < landmarks.size(); ++i) {
-    const Eigen::Vector3d residual(landmarks[i][0] - on_mesh[i][0], landmarks[i][1] - on_mesh[i][1],
-                                   0.0);
-    const Eigen::Vector3d turned = back * residual;
-    frontal[i] = {frontal[i][0] + turned.x(), frontal[i][1] + turned.y()};
-  }
-  return frontal;
-}
-
 Landmarks68 unfrontalize_displacement(const Landmarks68& origin, const Landmarks68& from,
                                       const Landmarks68& to, const HeadPose& pose) {
   Landmarks68 out(origin.size());

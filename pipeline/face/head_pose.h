@@ -55,13 +55,6 @@ void set_angles(HeadPose& pose);
 // keeps its size and place in the image and only its turn is taken out.
 Mesh468 frontalize(const Mesh468& mesh, const HeadPose& pose);
 
-// The 68 landmarks of a turned face as the frontal face would show them. The landmarks
-// (measured on the image) are their mesh's 68 points (mesh_to_landmarks68, jaw on the
-// silhouette) plus a residual; the frontal set is the frontal mesh's 68 points plus that
-// residual turned likewise. For a frontal face this returns `landmarks`.
-Landmarks68 frontalize_landmarks(const FaceAnalyzer& analyzer, const Landmarks68& landmarks,
-                                 const Mesh468& mesh, const HeadPose& pose);
-
 // Frontal-frame displacements of landmarks turned back into the image: image landmarks
 // `origin` plus the image-plane part of rotation * (to - from), for drawing frontal-frame
 // results over the photo.

@@ -15,7 +15,7 @@ target_link_libraries(p3d_geometry_core
   PUBLIC p3d_render p3d_proto Eigen3::Eigen ${OpenCV_LIBS}
   PRIVATE p3d_core nlohmann_json::nlohmann_json)
 
-add_library(p3d_geometry geometry_stage.cc pose_refinement.cc)
+add_library(p3d_geometry geometry_stage.cc head_frame.cc pose_refinement.cc)
 target_link_libraries(p3d_geometry
   PUBLIC p3d_geometry_core p3d_face nlohmann_json::nlohmann_json
   PRIVATE p3d_translation)

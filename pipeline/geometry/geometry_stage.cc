@@ -10,9 +10,9 @@
 #include "pipeline/face/mirror.h"
 #include "pipeline/geometry/canonical_texture.h"
 #include "pipeline/geometry/face_topology.h"
+#include "pipeline/geometry/head_frame.h"
 #include "pipeline/geometry/laplacian_deformer.h"
 #include "pipeline/geometry/pose_refinement.h"
-#include "pipeline/geometry/unseen_side.h"
 #include "pipeline/translation/landmark_translator.h"
 #include "pipeline/translation/mouth_order.h"
 #include "proto/error.h"
@@ -65,27 +65,11 @@ FaceFound to_found(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
   found.turn = refined.turn;
   found.mesh_pose = refined.initial;
   found.pose_rounds = refined.rounds;
-  found.frontal = face::frontalize_landmarks(analyzer, found.landmarks, mesh, found.turn);
+  found.frontal = frontal_landmarks(analyzer, found.landmarks, mesh, found.turn);
   found.detector = r.face.detector;
   found.faces_found = r.faces_found;
   if (mesh_out) *mesh_out = mesh;
   return found;
-}
-
-render::Vertices to_vertices(const face::Mesh468& points) {
-  render::Vertices p(kFaceMeshPoints, 3);
-  for (int i = 0; i < kFaceMeshPoints; ++i) p.row(i) << points[i][0], points[i][1], points[i][2];
-  return p;
-}
-
-// rotation^T (v - centre) + centre for every row, or its inverse.
-render::Vertices turn(const render::Vertices& v, const face::HeadPose& pose, bool to_canonical) {
-  const Eigen::Matrix3d r = to_canonical ? pose.rotation.transpose() : pose.rotation;
-  render::Vertices out(v.rows(), 3);
-  for (Eigen::Index i = 0; i < v.rows(); ++i) {
-    out.row(i) = (r * (v.row(i).transpose() - pose.centre) + pose.centre).transpose();
-  }
-  return out;
 }
 
 void check_options(const GeometryOptions& o) {
@@ -166,13 +150,10 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
   });
   DenseTopology& dense = dense_topology(options.subdivisions);
   step("mesh", [&] {
-    const render::Vertices in_photo = to_vertices(points468);
-    result.content_mesh = dense_face_mesh(dense.subdivision, dense.topology.uv, in_photo);
-    const render::Mesh coarse{in_photo, dense.topology.faces, dense.topology.uv};
-    const render::Vertices canonical = fill_unseen_side(
-        coarse, turn(in_photo, result.content.turn, true), face::mesh_mirror_table());
-    result.content_mesh_canonical =
-        dense_face_mesh(dense.subdivision, dense.topology.uv, canonical);
+    const render::Mesh coarse = face_mesh(points468);
+    result.content_mesh = dense_face_mesh(dense.subdivision, dense.topology.uv, coarse.vertices);
+    result.content_mesh_canonical = dense_face_mesh(
+        dense.subdivision, dense.topology.uv, canonical_vertices(coarse, result.content.turn));
     result.landmark_vertices = landmark_vertices(result.content_mesh_canonical,
                                                  dense.topology.vtx68, result.content.frontal);
   });
@@ -220,12 +201,12 @@ GeometryResult run_geometry(const cv::Mat& content, const cv::Mat& style,
 
 render::Vertices canonical_to_photo(const GeometryResult& result,
                                     const render::Vertices& vertices) {
-  return turn(vertices, result.content.turn, false);
+  return turn_vertices(vertices, result.content.turn, false);
 }
 
 render::Vertices photo_to_canonical(const GeometryResult& result,
                                     const render::Vertices& vertices) {
-  return turn(vertices, result.content.turn, true);
+  return turn_vertices(vertices, result.content.turn, true);
 }
 
 nlohmann::json geometry_summary(const GeometryResult& r) {

@@ -3,10 +3,11 @@
 #include <optional>
 
 #include <Eigen/Geometry>
+#include <opencv2/core.hpp>
 
 #include "pipeline/face/mirror.h"
 #include "pipeline/geometry/canonical_texture.h"
-#include "pipeline/geometry/face_topology.h"
+#include "pipeline/geometry/head_frame.h"
 #include "pipeline/geometry/turn_search.h"
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
@@ -21,25 +22,19 @@ constexpr int kLookSize = 256;
 constexpr double kLookFill = 0.6;
 constexpr int kLookTexture = 256;
 
-render::Mesh coarse_mesh(const face::Mesh468& points) {
-  static const FaceTopology topology = load_face_topology();
-  render::Mesh mesh;
-  mesh.faces = topology.faces;
-  mesh.uv = topology.uv;
-  mesh.vertices = render::Vertices(kFaceMeshPoints, 3);
-  for (int i = 0; i < kFaceMeshPoints; ++i) {
-    mesh.vertices.row(i) << points[i][0], points[i][1], points[i][2];
-  }
-  return mesh;
+// `initial` with the yaw and roll of `turn`.
+face::HeadPose posed(const face::HeadPose& initial, const Turn& turn) {
+  face::HeadPose pose = initial;
+  pose.rotation = face::head_rotation(turn.yaw_deg, initial.pitch_deg, turn.roll_deg);
+  face::set_angles(pose);
+  return pose;
 }
 
-}  // namespace
-
-PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
-                                const face::Mesh468& mesh, int max_rounds) {
-  PoseRefinement out;
-  out.initial = face::estimate_head_pose(mesh);
-  const render::Mesh in_image = coarse_mesh(mesh);
+// search_turn on one image: each look draws the mesh turned back, with the image's colours.
+TurnSearch search_image(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
+                        const face::Mesh468& mesh, int max_rounds) {
+  const face::HeadPose initial = face::estimate_head_pose(mesh);
+  const render::Mesh in_image = face_mesh(mesh);
   TextureOptions texture_options;
   texture_options.size = kLookTexture;
   texture_options.fill_rim = false;  // the pose is read from the face as the photo shows it
@@ -50,20 +45,10 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
   face::FaceOptions look;
   look.label = "frontalised face";
   look.method = face::Method::kBlazeface;
-  const auto turn_of = [&](const Turn& turn) {
-    face::HeadPose pose = out.initial;
-    pose.rotation = face::head_rotation(turn.yaw_deg, 0, turn.roll_deg);
-    face::set_angles(pose);
-    return pose;
-  };
   const LookFn look_at = [&](const Turn& estimate) -> std::optional<Turn> {
-    const face::HeadPose turn = turn_of(estimate);
+    const face::HeadPose turn = head_frame_turn(posed(initial, estimate));
     render::Mesh frontal = in_image;
-    const Eigen::Matrix3d back = turn.rotation.transpose();
-    for (Eigen::Index i = 0; i < frontal.vertices.rows(); ++i) {
-      frontal.vertices.row(i) =
-          (back * (in_image.vertices.row(i).transpose() - turn.centre) + turn.centre).transpose();
-    }
+    frontal.vertices = turn_vertices(in_image.vertices, turn, true);
     const render::Camera camera =
         render::orbit_camera(frontal, 0, 0, kLookSize, kLookSize, kLookFill);
     const cv::Mat picture = render::shade(render::render(frontal, camera, render_options), texture,
@@ -79,15 +64,27 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
   };
   TurnSearchOptions search_options;
   search_options.max_rounds = max_rounds;
-  const TurnSearch search =
-      search_turn(Turn{out.initial.yaw_deg, out.initial.roll_deg}, look_at, search_options);
-  out.turn = turn_of(search.turn);
-  out.rounds = search.rounds;
-  out.residual_deg = search.residual_deg;
-  out.pose = out.initial;
-  out.pose.rotation =
-      face::head_rotation(search.turn.yaw_deg, out.initial.pitch_deg, search.turn.roll_deg);
-  face::set_angles(out.pose);
+  return search_turn(Turn{initial.yaw_deg, initial.roll_deg}, look_at, search_options);
+}
+
+}  // namespace
+
+PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
+                                const face::Mesh468& mesh, int max_rounds) {
+  PoseRefinement out;
+  out.initial = face::estimate_head_pose(mesh);
+  cv::Mat flipped;
+  cv::flip(image, flipped, 1);
+  const TurnSearch seen = search_image(analyzer, image, mesh, max_rounds);
+  const TurnSearch mirrored = search_image(
+      analyzer, flipped, face::mirror_mesh(mesh, static_cast<double>(image.cols - 1)), max_rounds);
+  // A flip negates yaw and roll.
+  const Turn turn{0.5 * (seen.turn.yaw_deg - mirrored.turn.yaw_deg),
+                  0.5 * (seen.turn.roll_deg - mirrored.turn.roll_deg)};
+  out.pose = posed(out.initial, turn);
+  out.turn = head_frame_turn(out.pose);
+  out.rounds = seen.rounds + mirrored.rounds;
+  out.residual_deg = 0.5 * (seen.residual_deg + mirrored.residual_deg);
   return out;
 }
 

@@ -84,20 +84,11 @@ TEST(HeadPoseTest, RejectsAMeshOfAnotherSize) {
   EXPECT_THROW(estimate_head_pose(Mesh468(100)), Error);
 }
 
-TEST(HeadPoseTest, FrontalLandmarksOfAFrontalFaceAreItsLandmarks) {
+TEST(HeadPoseTest, APhotosFaceIsUprightAndNearFrontal) {
   const std::filesystem::path photo =
       std::filesystem::path(P3D_SOURCE_DIR) / ".deps" / "test-photos" / "grace_hopper.jpg";
   if (!std::filesystem::exists(photo)) GTEST_SKIP() << "test photos not installed";
-  const FaceAnalyzer& analyzer = *FaceAnalyzer::shared();
-  const FaceResult r = analyzer.analyze(core::read_image_file(photo, "photo"));
-  HeadPose identity = estimate_head_pose(r.face.mesh468);
-  identity.rotation.setIdentity();
-  const Landmarks68 same =
-      frontalize_landmarks(analyzer, r.face.landmarks68, r.face.mesh468, identity);
-  for (int i = 0; i < 68; ++i) {
-    EXPECT_NEAR(same[i][0], r.face.landmarks68[i][0], 1e-6);
-    EXPECT_NEAR(same[i][1], r.face.landmarks68[i][1], 1e-6);
-  }
+  const FaceResult r = FaceAnalyzer::shared()->analyze(core::read_image_file(photo, "photo"));
   // A photo's face is upright and near frontal: its pose says so.
   const HeadPose pose = estimate_head_pose(r.face.mesh468);
   EXPECT_LT(std::abs(pose.yaw_deg), 15);

@@ -145,9 +145,11 @@ TEST(GeometryStageTest, MirroredInputsGiveAMirroredResult) {
   options.texture_size = 256;
   const GeometryResult a = run_geometry(photo, art, options);
   const GeometryResult b = run_geometry(photo_m, art_m, options);
-  EXPECT_NEAR(a.content.pose.yaw_deg, -b.content.pose.yaw_deg, 2);
-  EXPECT_NEAR(a.style.pose.yaw_deg, -b.style.pose.yaw_deg, 2);
-  EXPECT_NEAR(a.content.pose.roll_deg, -b.content.pose.roll_deg, 2);
+  // The pose refinement searches the image and its mirror image alike (pose_refinement.h).
+  EXPECT_NEAR(a.content.pose.yaw_deg, -b.content.pose.yaw_deg, 0.01);
+  EXPECT_NEAR(a.style.pose.yaw_deg, -b.style.pose.yaw_deg, 0.01);
+  EXPECT_NEAR(a.content.pose.roll_deg, -b.content.pose.roll_deg, 0.01);
+  EXPECT_NEAR(a.style.pose.roll_deg, -b.style.pose.roll_deg, 0.01);
   // Vertex by vertex through the UV layout's mirror (u -> 1 - u), x mirrored about the centre.
   EXPECT_LT(evaluation::mirror_rms(a.mesh, b.mesh), 0.01);
 }
