@@ -239,6 +239,17 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
           pipeline::render_result_view(geo.mesh, geo.texture, "frontal", 0, 0, options.view_size);
       json m = measure_frontal_render(view.image);
       row["frontal"] = m;
+      // The detector is not mirror-symmetric: the render's mirror image, read and mirrored back,
+      // says how far one reading can be trusted.
+      cv::Mat flipped_view;
+      cv::flip(view.image, flipped_view, 1);
+      const json f = measure_frontal_render(flipped_view);
+      if (m.value("found", false) && f.value("found", false)) {
+        row["frontal_reading_spread"] = {
+            {"yaw_proxy", std::abs(m["yaw_proxy"].get<double>() + f["yaw_proxy"].get<double>())},
+            {"jaw_balance",
+             std::abs(m["jaw_balance"].get<double>() + f["jaw_balance"].get<double>() - 1)}};
+      }
       row["pass"] = passes(m);
       passed += row["pass"].get<bool>();
       ++measured;
@@ -280,9 +291,13 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
         (row.contains("frontal") ? row["frontal"].dump() : row["error"].dump()));
     rows.push_back(row);
   }
-  double worst_mirror = 0, worst_shape = 0, shape_sum = 0;
+  double worst_mirror = 0, worst_shape = 0, shape_sum = 0, worst_spread = 0;
   int shapes = 0;
   for (const json& row : rows) {
+    if (row.contains("frontal_reading_spread")) {
+      worst_spread =
+          std::max(worst_spread, row["frontal_reading_spread"]["yaw_proxy"].get<double>());
+    }
     if (row.contains("mirror_rms_of_face_width")) {
       worst_mirror = std::max(worst_mirror, row["mirror_rms_of_face_width"].get<double>());
     }
@@ -304,6 +319,7 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
       {"passed", passed},
       {"measured", measured},
       {"worst_mirror_rms_of_face_width", worst_mirror},
+      {"worst_reading_spread_of_yaw_proxy", worst_spread},
       {"synthetic_shape_rms_of_face_width",
        {{"mean", shapes ? shape_sum / shapes : 0.0}, {"worst", worst_shape}, {"cases", shapes}}}};
   fs::create_directories(options.out_dir);
@@ -319,8 +335,8 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
 std::string pose_summary_table(const json& report) {
   std::string out;
   char line[256];
-  std::snprintf(line, sizeof line, "%-46s %15s %15s %7s %6s %7s %5s\n", "case", "photo yaw (mesh)",
-                "art yaw (mesh)", "proxy", "jaw", "mirror", "pass");
+  std::snprintf(line, sizeof line, "%-46s %15s %15s %7s %6s %6s %7s %5s\n", "case",
+                "photo yaw (mesh)", "art yaw (mesh)", "proxy", "jaw", "spread", "mirror", "pass");
   out += line;
   const auto yaw = [](const json& pose) { return pose["yaw_deg"].get<double>(); };
   for (const json& row : report["cases"]) {
@@ -338,17 +354,23 @@ std::string pose_summary_table(const json& report) {
       std::snprintf(mirror, sizeof mirror, "%.2f %%",
                     100 * row["mirror_rms_of_face_width"].get<double>());
     }
-    std::snprintf(line, sizeof line, "%-46s %+6.1f (%+6.1f) %+6.1f (%+6.1f) %+7.3f %6.3f %7s %5s\n",
-                  name.c_str(), yaw(row["content_pose"]), yaw(row["content_mesh_pose"]),
-                  yaw(row["style_pose"]), yaw(row["style_mesh_pose"]),
-                  found ? m["yaw_proxy"].get<double>() : NAN,
-                  found ? m["jaw_balance"].get<double>() : NAN, mirror,
-                  row["pass"].get<bool>() ? "yes" : "NO");
+    const double spread = row.contains("frontal_reading_spread")
+                              ? row["frontal_reading_spread"]["yaw_proxy"].get<double>()
+                              : NAN;
+    std::snprintf(
+        line, sizeof line, "%-46s %+6.1f (%+6.1f) %+6.1f (%+6.1f) %+7.3f %6.3f %6.3f %7s %5s\n",
+        name.c_str(), yaw(row["content_pose"]), yaw(row["content_mesh_pose"]),
+        yaw(row["style_pose"]), yaw(row["style_mesh_pose"]),
+        found ? m["yaw_proxy"].get<double>() : NAN, found ? m["jaw_balance"].get<double>() : NAN,
+        spread, mirror, row["pass"].get<bool>() ? "yes" : "NO");
     out += line;
   }
-  std::snprintf(line, sizeof line, "passed %d of %d; worst mirror RMS %.2f %% of the face width\n",
+  std::snprintf(line, sizeof line,
+                "passed %d of %d; worst mirror RMS %.2f %% of the face width; the yaw proxy read "
+                "on a render and on its mirror image differs by up to %.3f\n",
                 report["passed"].get<int>(), report["measured"].get<int>(),
-                100 * report["worst_mirror_rms_of_face_width"].get<double>());
+                100 * report["worst_mirror_rms_of_face_width"].get<double>(),
+                report.value("worst_reading_spread_of_yaw_proxy", 0.0));
   out += line;
   if (report.contains("synthetic_shape_rms_of_face_width")) {
     const json& shape = report["synthetic_shape_rms_of_face_width"];
