@@ -23,8 +23,6 @@ void check_landmarks(const Landmarks68& points, const char* what) {
   }
 }
 
-constexpr int kJawPoints = 17;
-
 }  // namespace
 
 LandmarkVertices landmark_vertices(const render::Mesh& dense,

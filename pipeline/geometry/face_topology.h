@@ -14,6 +14,7 @@ namespace p3d::geometry {
 
 inline constexpr int kFaceMeshPoints = 468;
 inline constexpr int kLandmarks = 68;
+inline constexpr int kJawPoints = 17;  // iBUG points 0-16, the jaw line
 
 struct FaceTopology {
   // Over kFaceMeshPoints vertices, wound as mesh.h says: the asset's triangles plus a fill

@@ -76,7 +76,7 @@ Landmarks68 frontal_landmarks(const face::FaceAnalyzer& analyzer, const Landmark
     const auto m = static_cast<size_t>(mirror.at(i));
     Eigen::Vector2d o = offset[i];
     const MirrorBlend blend = mirror_blend(facing(i), facing(m));
-    if (m != i && blend.mirror > 0) {
+    if (i < static_cast<size_t>(kJawPoints) && m != i && blend.mirror > 0) {
       const Eigen::Vector2d mirrored(-offset[m].x(), offset[m].y());
       o = (blend.own * offset[i] + blend.mirror * mirrored) / (blend.own + blend.mirror);
     }

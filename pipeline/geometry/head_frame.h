@@ -29,11 +29,12 @@ render::Vertices canonical_vertices(const render::Mesh& in_photo, const face::He
 
 // The landmarks with the head's turn taken out: the filled head-frame mesh's own 68 points plus
 // the detector's offset from the photo mesh's points, turned back likewise. Where the photo sees
-// a landmark worse than its mirror point, the offset is the mirror image of that point's,
+// a jaw point worse than its mirror point, the offset is the mirror image of that point's,
 // blended as the mesh is: a 2D detector puts a turned face's far jaw on the silhouette, slid
 // along it, and that slide, turned back, put the deformation's jaw handles lower on one side of
-// a three-quarter photo than on the other. For a frontal, symmetric face this returns about
-// `landmarks`.
+// a three-quarter photo than on the other. The inner points keep their own offsets: the
+// detector sees a far eye or brow well enough, and their mirrored offsets moved a turned
+// photo's nose off the eyes' midline. For a frontal, symmetric face this returns `landmarks`.
 Landmarks68 frontal_landmarks(const face::FaceAnalyzer& analyzer, const Landmarks68& landmarks,
                               const face::Mesh468& mesh, const face::HeadPose& turn);
 

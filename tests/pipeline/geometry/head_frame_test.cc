@@ -66,10 +66,11 @@ TEST(HeadFrame, AFrontalFaceKeepsItsLandmarks) {
 }
 
 // A 2D detector slides a turned face's far jaw along the silhouette. That slide must not reach
-// the frontal landmarks, and a slide of the near side (what the detector sees well) must.
+// the frontal landmarks, and a slide of the near side (what the detector sees well) must; so
+// must what the detector says of either eye.
 TEST(HeadFrame, OnlyTheSeenSideOfATurnedJawKeepsTheDetectorsOffset) {
   const face::FaceAnalyzer& analyzer = *face::FaceAnalyzer::shared();
-  double far_move = 1e9, near_move = 0;
+  double far_move = 1e9, near_move = 0, eye_move = 1e9;
   for (const double yaw : {30.0, -30.0}) {
     const face::Mesh468 mesh = posed_head(yaw);
     const face::HeadPose turn = face::estimate_head_pose(mesh);
@@ -81,8 +82,21 @@ TEST(HeadFrame, OnlyTheSeenSideOfATurnedJawKeepsTheDetectorsOffset) {
     far_move = std::min(far_move, move);
     near_move = std::max(near_move, move);
   }
+  // ... at a stronger turn too, where the far eye's outer corner faces the photo at a grazing
+  // angle.
+  for (const double yaw : {40.0, -40.0}) {
+    const face::Mesh468 mesh = posed_head(yaw);
+    const face::HeadPose turn = face::estimate_head_pose(mesh);
+    const Landmarks68 on_mesh = analyzer.mesh_to_landmarks68(mesh);
+    Landmarks68 eye = on_mesh;
+    for (int i = 36; i <= 41; ++i) eye[i][1] += 6;  // the image-left eye
+    const Landmarks68 moved = frontal_landmarks(analyzer, eye, mesh, turn);
+    const Landmarks68 still = frontal_landmarks(analyzer, on_mesh, mesh, turn);
+    for (int i = 36; i <= 41; ++i) eye_move = std::min(eye_move, largest_move(moved, still, i, i));
+  }
   EXPECT_LT(far_move, 1.5);
   EXPECT_GT(near_move, 12);
+  EXPECT_NEAR(eye_move, 6, 0.5);
 }
 
 }  // namespace
