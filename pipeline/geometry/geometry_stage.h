@@ -46,12 +46,12 @@ struct GeometryOptions {
 struct FaceFound {
   Landmarks68 landmarks;     // pixels of its own image
   face::HeadPose pose;       // of the head (refine_head_pose)
-  face::HeadPose turn;       // what frontalising takes out: yaw and roll (pitch is kept)
+  face::HeadPose turn;       // what frontalising takes out: all but a pitch (head_frame_turn)
   face::HeadPose mesh_pose;  // the face mesh's own estimate, before refinement
-  int pose_rounds = 0;
-  Landmarks68 frontal;   // the landmarks with the head's turn taken out (frontalize_landmarks)
-  std::string detector;  // which path produced them ("supplied" for the caller's)
-  int faces_found = 0;   // the largest face is used
+  int pose_rounds = 0;       // corrections the refinement made (PoseRefinement::rounds)
+  Landmarks68 frontal;       // the landmarks with the head's turn taken out (frontal_landmarks)
+  std::string detector;      // which path produced them ("supplied" for the caller's)
+  int faces_found = 0;       // the largest face is used
 };
 
 struct StepTime {
