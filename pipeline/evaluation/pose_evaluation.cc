@@ -156,6 +156,15 @@ json measure_frontal_render(const cv::Mat& render) {
   }
 }
 
+json reading_spread(const json& reading, const json& mirrored) {
+  if (!reading.value("found", false) || !mirrored.value("found", false)) return nullptr;
+  // A flip negates the yaw proxy and swaps the jaw balance's sides.
+  return {{"yaw_proxy",
+           std::abs(reading["yaw_proxy"].get<double>() + mirrored["yaw_proxy"].get<double>())},
+          {"jaw_balance", std::abs(reading["jaw_balance"].get<double>() +
+                                   mirrored["jaw_balance"].get<double>() - 1)}};
+}
+
 json measure_renders(const std::vector<fs::path>& renders) {
   json out = json::array();
   for (const fs::path& file : renders) {
@@ -243,13 +252,8 @@ json run_pose_evaluation(const PoseEvalOptions& options, const PoseLogFn& log) {
       // says how far one reading can be trusted.
       cv::Mat flipped_view;
       cv::flip(view.image, flipped_view, 1);
-      const json f = measure_frontal_render(flipped_view);
-      if (m.value("found", false) && f.value("found", false)) {
-        row["frontal_reading_spread"] = {
-            {"yaw_proxy", std::abs(m["yaw_proxy"].get<double>() + f["yaw_proxy"].get<double>())},
-            {"jaw_balance",
-             std::abs(m["jaw_balance"].get<double>() + f["jaw_balance"].get<double>() - 1)}};
-      }
+      const json spread = reading_spread(m, measure_frontal_render(flipped_view));
+      if (!spread.is_null()) row["frontal_reading_spread"] = spread;
       row["pass"] = passes(m);
       passed += row["pass"].get<bool>();
       ++measured;

@@ -47,6 +47,12 @@ double shape_rms(const render::Mesh& a, const render::Mesh& b);
 // Landmarks on a frontal render and the measures from them ("found": false without a face).
 nlohmann::json measure_frontal_render(const cv::Mat& render);
 
+// How far two readings of one face disagree: `reading` of a render and `mirrored` of its
+// mirror image (both measure_frontal_render), the second mirrored back. {"yaw_proxy",
+// "jaw_balance"}: 0 for a detector that reads mirror images alike; null unless both found a
+// face.
+nlohmann::json reading_spread(const nlohmann::json& reading, const nlohmann::json& mirrored);
+
 struct PoseEvalOptions {
   std::filesystem::path data_dir;  // research data (images/content, images/style)
   std::filesystem::path out_dir;   // eval_pose.json, eval_pose.png, cases/<name>/

@@ -75,10 +75,12 @@ Landmarks68 frontal_landmarks(const face::FaceAnalyzer& analyzer, const Landmark
   for (size_t i = 0; i < frontal.size(); ++i) {
     const auto m = static_cast<size_t>(mirror.at(i));
     Eigen::Vector2d o = offset[i];
-    const MirrorBlend blend = mirror_blend(facing(i), facing(m));
-    if (i < static_cast<size_t>(kJawPoints) && m != i && blend.mirror > 0) {
-      const Eigen::Vector2d mirrored(-offset[m].x(), offset[m].y());
-      o = (blend.own * offset[i] + blend.mirror * mirrored) / (blend.own + blend.mirror);
+    if (i < static_cast<size_t>(kJawPoints) && m != i) {
+      const MirrorBlend blend = mirror_blend(facing(i), facing(m));
+      if (blend.mirror > 0) {
+        const Eigen::Vector2d mirrored(-offset[m].x(), offset[m].y());
+        o = (blend.own * offset[i] + blend.mirror * mirrored) / (blend.own + blend.mirror);
+      }
     }
     frontal[i] = {frontal[i][0] + o.x(), frontal[i][1] + o.y()};
   }

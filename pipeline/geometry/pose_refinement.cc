@@ -31,9 +31,9 @@ face::HeadPose posed(const face::HeadPose& initial, const Turn& turn) {
 }
 
 // search_turn on one image: each look draws the mesh turned back, with the image's colours.
+// `initial` is the face mesh's estimate of `mesh`.
 TurnSearch search_image(const face::FaceAnalyzer& analyzer, const cv::Mat& image,
-                        const face::Mesh468& mesh, int max_rounds) {
-  const face::HeadPose initial = face::estimate_head_pose(mesh);
+                        const face::Mesh468& mesh, const face::HeadPose& initial, int max_rounds) {
   const render::Mesh in_image = face_mesh(mesh);
   TextureOptions texture_options;
   texture_options.size = kLookTexture;
@@ -75,9 +75,10 @@ PoseRefinement refine_head_pose(const face::FaceAnalyzer& analyzer, const cv::Ma
   out.initial = face::estimate_head_pose(mesh);
   cv::Mat flipped;
   cv::flip(image, flipped, 1);
-  const TurnSearch seen = search_image(analyzer, image, mesh, max_rounds);
-  const TurnSearch mirrored = search_image(
-      analyzer, flipped, face::mirror_mesh(mesh, static_cast<double>(image.cols - 1)), max_rounds);
+  const face::Mesh468 mirror = face::mirror_mesh(mesh, static_cast<double>(image.cols - 1));
+  const TurnSearch seen = search_image(analyzer, image, mesh, out.initial, max_rounds);
+  const TurnSearch mirrored =
+      search_image(analyzer, flipped, mirror, face::estimate_head_pose(mirror), max_rounds);
   // A flip negates yaw and roll.
   const Turn turn{0.5 * (seen.turn.yaw_deg - mirrored.turn.yaw_deg),
                   0.5 * (seen.turn.roll_deg - mirrored.turn.roll_deg)};

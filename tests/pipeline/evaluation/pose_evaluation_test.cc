@@ -19,6 +19,18 @@ render::Mesh four_points() {
   return m;
 }
 
+TEST(ReadingSpread, IsZeroForMirrorImageReadingsAndTheirDisagreementOtherwise) {
+  const nlohmann::json reading = {{"found", true}, {"yaw_proxy", -0.06}, {"jaw_balance", 0.42}};
+  const nlohmann::json same = {{"found", true}, {"yaw_proxy", 0.06}, {"jaw_balance", 0.58}};
+  const nlohmann::json spread = reading_spread(reading, same);
+  EXPECT_NEAR(spread["yaw_proxy"].get<double>(), 0, 1e-12);
+  EXPECT_NEAR(spread["jaw_balance"].get<double>(), 0, 1e-12);
+  const nlohmann::json other = {{"found", true}, {"yaw_proxy", 0.15}, {"jaw_balance", 0.65}};
+  EXPECT_NEAR(reading_spread(reading, other)["yaw_proxy"].get<double>(), 0.09, 1e-12);
+  EXPECT_NEAR(reading_spread(reading, other)["jaw_balance"].get<double>(), 0.07, 1e-12);
+  EXPECT_TRUE(reading_spread(reading, {{"found", false}}).is_null());
+}
+
 TEST(ShapeRms, IgnoresPlaceAndSizeButNotShapeOrTurn) {
   const render::Mesh reference = four_points();
   render::Mesh moved = reference;

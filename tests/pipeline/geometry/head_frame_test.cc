@@ -6,8 +6,6 @@
 
 #include <gtest/gtest.h>
 
-#include "pipeline/face/mirror.h"
-
 namespace p3d::geometry {
 namespace {
 
