@@ -510,6 +510,18 @@ components:
             reverse. `portrait3d eval --likeness-sweep` measures the trade-off (README,
             "Likeness under strong styles").
         geometry_scale: {type: number, minimum: 0, maximum: 2, default: 1}
+        likeness_floor:
+          type: number
+          minimum: 0
+          maximum: 1
+          default: 0.9
+          description: >-
+            The least share of the photo texture's likeness the stylized face keeps, by the
+            face-descriptor cosine `result.json` scores it by (`scores.result.identity_cosine`
+            against `scores.photo_texture.identity_cosine`). Where the style took more, the
+            photo's brows, eyes, nose and mouth are blended back in, then, if need be, the rest
+            of the face, by the least amount that meets the floor; `texture.likeness_floor` in
+            `result.json` records the blend. 0 turns it off. About 0.3 s when it acts.
         portrait:
           type: boolean
           default: true
@@ -684,8 +696,8 @@ components:
         params:
           type: object
           additionalProperties: false
-          required: [preset, seed, style_weight, content_weight, geometry_scale, portrait,
-                     portrait_guide_weight, bust, webhook, webhook_events_filter]
+          required: [preset, seed, style_weight, content_weight, geometry_scale, likeness_floor,
+                     portrait, portrait_guide_weight, bust, webhook, webhook_events_filter]
           properties:
             preset:
               type: object
@@ -704,6 +716,7 @@ components:
             style_weight: {$ref: '#/components/schemas/Range'}
             content_weight: {$ref: '#/components/schemas/Range'}
             geometry_scale: {$ref: '#/components/schemas/Range'}
+            likeness_floor: {$ref: '#/components/schemas/Range'}
             portrait:
               type: object
               additionalProperties: false

@@ -17,10 +17,11 @@ namespace p3d::cli {
 namespace {
 
 int run_eval(Args& args) {
-  args.parse({"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations",
-              "view-size", "texture-size", "seed", "feature-net", "precision", "style-weight",
-              "content-weight", "identity-weight", "likeness-sweep", "portrait-guide-weight"},
-             {"no-2d", "no-portrait"});
+  args.parse(
+      {"content-dir", "style-dir", "out", "pairs", "pair", "preset", "iterations", "view-size",
+       "texture-size", "seed", "feature-net", "precision", "style-weight", "content-weight",
+       "identity-weight", "likeness-floor", "likeness-sweep", "portrait-guide-weight"},
+      {"no-2d", "no-portrait"});
   if (args.help()) {
     std::cout << "  --pairs N                 the first N of all content x style pairs, "
                  "ordered so every image appears (N >= the larger count; default all)\n"
@@ -30,6 +31,8 @@ int run_eval(Args& args) {
                  "whole-image 2D STROTSS)\n"
                  "  --identity-weight W       scale of the texture loss's identity term, 0 = off "
                  "(default 1)\n"
+                 "  --likeness-floor F        least share of the photo texture's identity ours "
+                 "keeps, 0 = off (default 0.9)\n"
                  "  --likeness-sweep W,W,...  run once per likeness (content weight), ascending; "
                  "writes DIR/tradeoff.json and DIR/tradeoff.png (style and identity against it)\n"
                  "  writes DIR/eval.json, DIR/eval.png, DIR/pairs/<content>__<style>.png and "
@@ -92,7 +95,8 @@ P3D_COMMAND("eval",
             "...] [--preset fast|default|high] [--iterations N] [--view-size PX] "
             "[--texture-size PX] [--seed N] [--style-weight W] [--content-weight W] "
             "[--feature-net NAME] [--precision auto|float32|bfloat16] [--identity-weight W] "
-            "[--likeness-sweep W,W,...] [--no-2d] [--no-portrait] [--portrait-guide-weight W]",
+            "[--likeness-floor F] [--likeness-sweep W,W,...] [--no-2d] [--no-portrait] "
+            "[--portrait-guide-weight W]",
             "identity and style scores of stylizations vs geometry-only and 2D baselines",
             run_eval);
 

@@ -28,6 +28,7 @@ int run_stylize_command(Args& args) {
               "style-weight",
               "content-weight",
               "scale",
+              "likeness-floor",
               "iterations",
               "view-size",
               "texture-size",
@@ -87,7 +88,8 @@ int run_stylize_command(Args& args) {
 P3D_COMMAND(
     "stylize",
     "stylize --content PHOTO --style ARTWORK --out DIR [--preset fast|default|high] "
-    "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--iterations N] "
+    "[--seed N] [--style-weight W] [--content-weight W] [--scale K] [--likeness-floor F] "
+    "[--iterations N] "
     "[--view-size PX] [--texture-size PX] [--content-landmarks F] [--style-landmarks F] "
     "[--feature-net NAME] [--precision auto|float32|bfloat16] [--score-every N] "
     "[--preview-every N] [--detail-levels N] [--identity-weight W] [--profile TRACE.json] "

@@ -42,6 +42,7 @@ JobParams job_params_from_flags(const Args& args) {
   number("style-weight", "style_weight");
   number("content-weight", "content_weight");
   number("scale", "geometry_scale");
+  number("likeness-floor", "likeness_floor");
   number("iterations", "iterations");
   number("view-size", "view_size");
   number("texture-size", "texture_size");

@@ -21,7 +21,7 @@ foreach(part ${P3D_PIPELINE_PARTS})
 endforeach()
 
 # The whole pipeline as one job (job.h), on top of every part.
-add_library(p3d_pipeline artifact_writer.cc job.cc result_views.cc)
+add_library(p3d_pipeline artifact_writer.cc job.cc likeness_floor.cc result_views.cc)
 target_include_directories(p3d_pipeline PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(p3d_pipeline PUBLIC p3d_proto
   PRIVATE p3d_core p3d_face p3d_translation p3d_render p3d_geometry p3d_export p3d_texture

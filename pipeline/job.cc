@@ -17,6 +17,7 @@
 #include "pipeline/face/head_pose.h"
 #include "pipeline/geometry/geometry_stage.h"
 #include "pipeline/geometry/pose_refinement.h"
+#include "pipeline/likeness_floor.h"
 #include "pipeline/portrait/portrait_bust.h"
 #include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/reenactment/driving_track.h"
@@ -74,6 +75,9 @@ class ResultScorer {
         scoring::describe_render(frontal.image, frontal.coverage), identity_, style_);
     return {{"identity_cosine", s.identity_cosine}, {"style_distance", s.style_distance}};
   }
+
+  // The content photo's identity descriptor, which results are compared with.
+  const std::vector<float>& identity() const { return identity_; }
 
   // The whole portrait: its face's identity against the photo's, its whole picture's style
   // against the whole artwork's (and the photo's, for comparison), its landmarks' NME.
@@ -318,6 +322,24 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
                                      (picture_seconds - pictures_before);
   check_canceled(cancel);
 
+  // The likeness floor: where the style took too much of the person, the photo's features come
+  // back. It needs the scorer's reference; without one the texture stays as stylized.
+  cv::Mat texture = tex.texture;
+  json likeness_record = {{"floor", params.likeness_floor}};
+  if (params.likeness_floor > 0) {
+    start = std::chrono::steady_clock::now();
+    try {
+      if (!scorer) throw Error(ErrorCode::kInternal, "likeness floor: no scoring reference");
+      const KeptLikeness kept = keep_likeness(geo.mesh, tex.texture, geo.texture,
+                                              scorer->identity(), params.likeness_floor);
+      texture = kept.texture;
+      likeness_record = likeness_floor_json(kept.report);
+    } catch (const Error& e) {
+      likeness_record["error"] = scoring_error(e);
+    }
+    outcome.stage_seconds["likeness_floor"] = seconds_since(start);
+  }
+
   // The whole portrait and its bust. Neither fails the job: a skipped one says why in
   // result.json.
   json portrait_record, bust_record;
@@ -327,7 +349,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
       const portrait::PortraitOptions options =
           portrait::job_portrait_options(params, extras.feature_net, extras.precision);
       const portrait::PortraitResult made = portrait::run_portrait(
-          content, style, geo, tex.texture, options,
+          content, style, geo, texture, options,
           [&](int iteration, int total) {
             report("portrait", iteration, total,
                    texture_end + (kTextureEnd - texture_end) * iteration / std::max(1, total));
@@ -374,16 +396,16 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   json reenactment_record;
   if (driving) {
     const auto t0 = std::chrono::steady_clock::now();
-    reenactment_record = animate(rig, tex.texture, *driving, writer);
+    reenactment_record = animate(rig, texture, *driving, writer);
     outcome.stage_seconds["animation"] = seconds_since(t0);
   } else {
-    writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, tex.texture));
+    writer.bytes("model.glb", exporter::glb_bytes(geo.mesh, texture));
   }
-  writer.png("texture.png", tex.texture);
+  writer.png("texture.png", texture);
   json views = json::array();
   if (extras.write_views) {
     const std::vector<ResultView> rendered =
-        render_result_views(geo.mesh, tex.texture, std::max(256, tex_options.view_size));
+        render_result_views(geo.mesh, texture, std::max(256, tex_options.view_size));
     for (size_t i = 0; i < rendered.size(); ++i) {
       const std::string name = "views/" + std::to_string(i) + ".png";
       writer.png(name, rendered[i].image);
@@ -398,7 +420,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   start = std::chrono::steady_clock::now();
   if (scorer) {
     try {
-      scores["result"] = scorer->score(tex.texture);
+      scores["result"] = scorer->score(texture);
       scores["photo_texture"] = scorer->score(geo.texture);
     } catch (const Error& e) {
       scores["error"] = scoring_error(e);
@@ -428,6 +450,7 @@ JobOutcome run_stylize(const JobInput& input, const StylizeExtras& extras,
   tex_json["identity_term"] = {{"loss_weight", tex.identity_loss_weight},
                                {"views", tex.identity_views},
                                {"every", tex.identity_every}};
+  tex_json["likeness_floor"] = likeness_record;
   tex_json["seconds"] = {{"views", tex.view_seconds},
                          {"style_features", tex.style_seconds},
                          {"optimize", tex.optimize_seconds},

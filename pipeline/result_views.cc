@@ -24,9 +24,14 @@ cv::Mat labelled_tile(const cv::Mat& image, int tile, const std::string& label) 
   cv::resize(image, scaled, cv::Size(std::max(1, int(image.cols * s + 0.5)), tile), 0, 0,
              s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
   const int font = cv::FONT_HERSHEY_SIMPLEX;
-  const double font_scale = tile / 512.0 + 0.25;
+  double font_scale = tile / 512.0 + 0.25;
   int baseline = 0;
-  const cv::Size text = cv::getTextSize(label, font, font_scale, 1, &baseline);
+  cv::Size text = cv::getTextSize(label, font, font_scale, 1, &baseline);
+  // A label wider than a narrow tile would run into the next one: it is set smaller instead.
+  if (text.width + 8 > scaled.cols) {
+    font_scale *= double(scaled.cols - 8) / text.width;
+    text = cv::getTextSize(label, font, font_scale, 1, &baseline);
+  }
   cv::rectangle(scaled, cv::Rect(0, 0, text.width + 8, text.height + baseline + 8),
                 cv::Scalar(0, 0, 0), cv::FILLED);
   cv::putText(scaled, label, cv::Point(4, text.height + 4), font, font_scale,

@@ -70,6 +70,7 @@ const std::set<std::string> kKnownParams = {"preset",
                                             "style_weight",
                                             "content_weight",
                                             "geometry_scale",
+                                            "likeness_floor",
                                             "iterations",
                                             "view_size",
                                             "texture_size",
@@ -116,6 +117,7 @@ json job_params_form() {
           {"style_weight", range_control(defaults.style_weight, kWeightRange)},
           {"content_weight", range_control(defaults.content_weight, kWeightRange)},
           {"geometry_scale", range_control(defaults.geometry_scale, kGeometryScaleRange)},
+          {"likeness_floor", range_control(defaults.likeness_floor, kLikenessFloorRange)},
           {"portrait", {{"default", defaults.portrait}, {"choices", {true, false}}}},
           {"portrait_guide_weight", range_control(defaults.portrait_guide_weight, kWeightRange)},
           {"bust", {{"default", defaults.bust}, {"choices", {true, false}}}},
@@ -162,6 +164,9 @@ JobParams parse_job_params(const json& j) {
   if (j.contains("geometry_scale")) {
     p.geometry_scale = number_in(j["geometry_scale"], "geometry_scale", kGeometryScaleRange);
   }
+  if (j.contains("likeness_floor")) {
+    p.likeness_floor = number_in(j["likeness_floor"], "likeness_floor", kLikenessFloorRange);
+  }
   if (j.contains("portrait")) {
     if (!j["portrait"].is_boolean()) bad("portrait", "must be true or false");
     p.portrait = j["portrait"].get<bool>();
@@ -206,6 +211,7 @@ json job_params_to_json(const JobParams& p) {
             {"style_weight", p.style_weight},
             {"content_weight", p.content_weight},
             {"geometry_scale", p.geometry_scale},
+            {"likeness_floor", p.likeness_floor},
             {"portrait", p.portrait},
             {"portrait_guide_weight", p.portrait_guide_weight},
             {"bust", p.bust}};

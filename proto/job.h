@@ -31,6 +31,10 @@ struct JobParams {
   int iterations = 0;           // 0 = the preset's; else [1, 5000]
   int view_size = 0;            // 0 = the preset's; else [64, 1024]
   int texture_size = 0;         // 0 = the preset's; else [128, 4096], a power of two
+  // The least share of the photo texture's identity the stylized face keeps (faceres cosine,
+  // as scored); below it the photo's features are blended back in (pipeline/likeness_floor.h).
+  // [0, 1]; 0 = off.
+  double likeness_floor = 0.9;
   std::optional<Landmarks68> content_landmarks;
   std::optional<Landmarks68> style_landmarks;
   std::optional<FaceBox> content_box;
@@ -59,6 +63,7 @@ struct ParamRange {
 };
 constexpr ParamRange kWeightRange{0, 10};
 constexpr ParamRange kGeometryScaleRange{0, 2};
+constexpr ParamRange kLikenessFloorRange{0, 1};
 
 // The user-facing controls as a client builds a form from them: each with its default and its
 // range or choices (GET /v1/limits).

@@ -46,6 +46,7 @@ function buildForm() {
   setUpControl('geometry_scale', p.geometry_scale, 0.05);
   setUpControl('style_weight', p.style_weight, 0.1);
   setUpControl('content_weight', p.content_weight, 0.1);
+  setUpControl('likeness_floor', p.likeness_floor, 0.05);
   $('seed').min = p.seed.minimum;
   $('seed').value = p.seed.default;
   $('portrait').checked = p.portrait.default;
@@ -268,6 +269,7 @@ function formParams() {
     geometry_scale: Number($('geometry_scale').value),
     style_weight: Number($('style_weight').value),
     content_weight: Number($('content_weight').value),
+    likeness_floor: Number($('likeness_floor').value),
     portrait: $('portrait').checked,
   };
   // Developer knobs of the API, kept out of the form: ?iterations=8&view_size=96 in the URL.

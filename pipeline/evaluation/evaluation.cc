@@ -14,6 +14,7 @@
 #include "pipeline/core/timing.h"
 #include "pipeline/evaluation/retrieval.h"
 #include "pipeline/geometry/geometry_stage.h"
+#include "pipeline/likeness_floor.h"
 #include "pipeline/portrait/portrait_bust.h"
 #include "pipeline/portrait/portrait_stage.h"
 #include "pipeline/result_views.h"
@@ -52,9 +53,11 @@ constexpr std::array<Method, kPortraitCount> kPortraitMethods = {
 // face mask's.
 constexpr double kLandmarkNmeBar = 0.05;
 constexpr double kBustCoverageBar = 1.5;
-// The likeness floor (issue 21): a method's faceres identity at least this share of the
-// geometry-only result's, that is of the photo texture on the same mesh.
-constexpr double kLikenessFloor = 0.9;
+// The issue's likeness bar (issue 21): a method's faceres identity at least this share of the
+// geometry-only result's, that is of the photo texture on the same mesh. Ours meets it by the
+// job's likeness floor (pipeline/likeness_floor.h) when that is on; each pair records the
+// floor's blend.
+constexpr double kIdentityRatioBar = 0.9;
 
 const char* const kEvaluationNote =
     "top-1: the own reference among it and the 4 references most similar to it; seconds: "
@@ -111,7 +114,7 @@ cv::Mat stack(const std::vector<cv::Mat>& strips) {
 // content's identity, the artwork's style) are filled on first sight.
 void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_file,
               const geometry::GeometryOptions& geo_options,
-              const texture::TextureStageOptions& tex_options,
+              const texture::TextureStageOptions& tex_options, double likeness_floor,
               std::optional<std::vector<float>>& content_identity,
               std::optional<std::vector<float>>& content_check,
               std::optional<std::vector<float>>& style_reference,
@@ -128,8 +131,15 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
 
   stage("texture (ours)");
   start = Clock::now();
-  const texture::TextureStageResult ours = texture::run_texture_stage(
+  texture::TextureStageResult ours = texture::run_texture_stage(
       geo.mesh, geo.texture, style, geo.style.landmarks, tex_options, {}, nullptr);
+  if (!content_identity) content_identity = scoring::content_identity(content, geo.content_mesh);
+  if (likeness_floor > 0) {
+    const pipeline::KeptLikeness kept = pipeline::keep_likeness(geo.mesh, ours.texture, geo.texture,
+                                                                *content_identity, likeness_floor);
+    ours.texture = kept.texture;
+    run.record["likeness_floor"] = pipeline::likeness_floor_json(kept.report);
+  }
   seconds["texture_ours"] = seconds_since(start);
 
   cv::Mat flat_texture;  // empty when the 2D baseline does not run
@@ -164,7 +174,6 @@ void run_pair(PairRun& run, const fs::path& content_file, const fs::path& style_
   stage("scoring");
   start = Clock::now();
   if (!whole_style && portrait_options) whole_style = scoring::image_style(style);
-  if (!content_identity) content_identity = scoring::content_identity(content, geo.content_mesh);
   if (!content_check) {
     content_check = scoring::recognition_descriptor(
         scoring::frontal_photo_face(content, geo.content_mesh, scoring::kScoreSize));
@@ -352,8 +361,9 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
     const auto pair_start = Clock::now();
     try {
       run_pair(run, contents[run.content], styles[run.style], geo_options, tex_options,
-               identities[run.content], checks[run.content], style_descriptors[run.style],
-               whole_styles[run.style], options.with_2d, portrait_options, writer, say);
+               options.params.likeness_floor, identities[run.content], checks[run.content],
+               style_descriptors[run.style], whole_styles[run.style], options.with_2d,
+               portrait_options, writer, say);
       char took[32];
       std::snprintf(took, sizeof took, "%.1f s", seconds_since(pair_start));
       say(std::string("done in ") + took);
@@ -378,6 +388,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
   std::array<PortraitTotals, kPortraitCount> portrait_totals;
   struct Totals {
     int n = 0, identity_hits = 0, check_hits = 0, style_hits = 0, above_floor = 0;
+    int floor_blended = 0;  // pairs the likeness floor blended the photo back into (ours)
     double identity_cos = 0, check_cos = 0, style_distance = 0, seconds = 0;
     double worst_ratio = 0;  // of identity to the geometry-only result's; 0 before any pair
     std::string worst_pair;
@@ -410,7 +421,10 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
               run.record["methods"][kMethods[kGeometryOnly].key]["identity"]["similarity"]
                   .get<double>();
           run.record["methods"][kMethods[m].key]["identity_ratio"] = ratio;
-          t.above_floor += ratio >= kLikenessFloor;
+          t.above_floor += ratio >= kIdentityRatioBar;
+          if (m == kOurs && run.record.contains("likeness_floor")) {
+            t.floor_blended += run.record["likeness_floor"]["blend"].get<double>() > 0;
+          }
           if (t.worst_pair.empty() || ratio < t.worst_ratio) {
             t.worst_ratio = ratio;
             t.worst_pair = stem(contents[run.content]) + " x " + stem(styles[run.style]);
@@ -493,6 +507,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
       summary[kMethods[m].key]["identity_above_floor"] = t.above_floor;
       summary[kMethods[m].key]["identity_ratio_worst"] = t.worst_ratio;
       summary[kMethods[m].key]["identity_ratio_worst_pair"] = t.worst_pair;
+      if (m == kOurs) summary[kMethods[m].key]["likeness_floor_blended"] = t.floor_blended;
     }
   }
   json portrait_summary = json::object();
@@ -534,7 +549,7 @@ json run_evaluation(const EvalOptions& options, const EvalLogFn& log) {
         {"choices", kChoices},
         {"landmark_nme_bar", kLandmarkNmeBar},
         {"bust_coverage_bar", kBustCoverageBar},
-        {"likeness_floor", kLikenessFloor}}},
+        {"identity_ratio_bar", kIdentityRatioBar}}},
       {"seed", options.params.seed},
       {"feature_net", texture::resolve_feature_net(options.feature_net)},
       {"descriptors", std::string(scoring::kDescriptorNote) + "; " + kEvaluationNote},
@@ -574,11 +589,18 @@ std::string summary_table(const json& report) {
     std::snprintf(line, sizeof line,
                   "%s: identity >= %.2fx the geometry-only result's on %d of %d pairs; worst %.3fx "
                   "(%s)\n",
-                  m.label, report.at("parameters").at("likeness_floor").get<double>(),
+                  m.label, report.at("parameters").at("identity_ratio_bar").get<double>(),
                   s.at("identity_above_floor").get<int>(), s.at("pairs").get<int>(),
                   s.at("identity_ratio_worst").get<double>(),
                   s.at("identity_ratio_worst_pair").get<std::string>().c_str());
     table += line;
+    if (s.contains("likeness_floor_blended")) {
+      std::snprintf(line, sizeof line,
+                    "%s: the likeness floor (%.2f) blended the photo back into %d\n", m.label,
+                    report.at("parameters").at("params").at("likeness_floor").get<double>(),
+                    s.at("likeness_floor_blended").get<int>());
+      table += line;
+    }
   }
   if (!report.value("portrait_summary", json::object()).empty()) {
     std::snprintf(line, sizeof line, "%-14s %6s %13s %15s %12s %12s %15s %12s %10s\n",

@@ -195,9 +195,13 @@ std::vector<float> image_style(const cv::Mat& bgr) {
   return style_descriptor(small, cv::Mat(small.size(), CV_8U, cv::Scalar(1)));
 }
 
+std::vector<float> render_identity(const cv::Mat& image) {
+  return face::identity_descriptor(image);
+}
+
 RenderDescriptors describe_render(const cv::Mat& image, const cv::Mat& coverage) {
   cv::Mat region = coverage > 0.5f;
-  return {face::identity_descriptor(image), style_descriptor(image, region / 255)};
+  return {render_identity(image), style_descriptor(image, region / 255)};
 }
 
 Scores score(const RenderDescriptors& render, const std::vector<float>& identity,

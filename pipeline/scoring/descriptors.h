@@ -56,6 +56,10 @@ std::vector<float> artwork_style(const cv::Mat& style, const Landmarks68& style_
 // pixel, the picture scaled to kScoreSize on its long side.
 std::vector<float> image_style(const cv::Mat& bgr);
 
+// The identity descriptor of a frontal render (8-bit BGR on white, framed as
+// frontal_photo_face frames the photo).
+std::vector<float> render_identity(const cv::Mat& image);
+
 // A frontal render's descriptors: `image` 8-bit BGR on white, `coverage` CV_32F in [0, 1] (the
 // render's face region is where it is at least 1/2).
 struct RenderDescriptors {

@@ -64,8 +64,17 @@ TEST(BenchCommand, RunsJobsAndReportsTheirStagesAndMemory) {
   }
   // The job scores itself as `portrait3d eval` does: the photo-textured mesh is still Grace
   // Hopper to faceres, and no render has the artwork's exact style.
-  const json scores = json::parse(std::ifstream(job / "result.json")).at("scores");
+  const json result = json::parse(std::ifstream(job / "result.json"));
+  const json& scores = result.at("scores");
   EXPECT_FALSE(scores.contains("error")) << scores.dump();
+  // The likeness floor holds by the scores the job reports, and it reports what they say.
+  const json& floor = result.at("texture").at("likeness_floor");
+  EXPECT_EQ(floor.at("floor"), 0.9);
+  const double photo_identity = scores.at("photo_texture").at("identity_cosine");
+  const double result_identity = scores.at("result").at("identity_cosine");
+  EXPECT_NEAR(floor.at("photo_identity_cosine").get<double>(), photo_identity, 1e-9);
+  EXPECT_NEAR(floor.at("identity_cosine_after").get<double>(), result_identity, 1e-9);
+  EXPECT_GE(result_identity, 0.9 * photo_identity);
   EXPECT_EQ(r.at("scores"), scores);
   for (const char* key : {"result", "photo_texture"}) {
     const double identity = scores.at(key).at("identity_cosine");

@@ -165,7 +165,7 @@ TEST_F(EvalCommand, ScoresEveryPairRecordsFailuresAndDrawsStrips) {
       const double ratio = pair["methods"][method]["identity"]["similarity"].get<double>() /
                            pair["methods"]["geometry_only"]["identity"]["similarity"].get<double>();
       EXPECT_DOUBLE_EQ(pair["methods"][method]["identity_ratio"].get<double>(), ratio);
-      above += ratio >= report["parameters"]["likeness_floor"].get<double>();
+      above += ratio >= report["parameters"]["identity_ratio_bar"].get<double>();
       if (ratio < worst) {
         worst = ratio;
         worst_pair = pair["content"].get<std::string>();

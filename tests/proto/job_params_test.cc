@@ -30,12 +30,15 @@ TEST(JobParamsTest, NormalFormIsAFixedPoint) {
                        {"content_landmarks", landmarks},
                        {"style_box", {1, 2, 30, 40}},
                        {"portrait_guide_weight", 2.5},
+                       {"likeness_floor", 0.75},
                        {"bust", false}};
   const json normal = job_params_to_json(parse_job_params(params));
   // The whole-portrait switches are always in the normal form, the portrait on by default.
   EXPECT_EQ(normal["portrait"], true);
   EXPECT_EQ(normal["portrait_guide_weight"], 2.5);
   EXPECT_EQ(normal["bust"], false);
+  EXPECT_EQ(normal["likeness_floor"], 0.75);
+  EXPECT_EQ(job_params_to_json(parse_job_params(json::object()))["likeness_floor"], 0.9);
   EXPECT_EQ(normal["preset"], "fast");
   EXPECT_EQ(normal["seed"], 7);
   EXPECT_EQ(normal["content_landmarks"], landmarks);
@@ -55,6 +58,7 @@ TEST(JobParamsTest, RefusalsNameTheField) {
   EXPECT_EQ(refusal({{"bust", "yes"}}), "bust: must be true or false");
   EXPECT_EQ(refusal({{"portrait_guide_weight", 11}}),
             "portrait_guide_weight: must be in [0.0, 10.0]");
+  EXPECT_EQ(refusal({{"likeness_floor", 1.2}}), "likeness_floor: must be in [0.0, 1.0]");
   EXPECT_EQ(refusal(json::array()), "params: must be a JSON object");
 }
 

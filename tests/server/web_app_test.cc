@@ -185,6 +185,7 @@ TEST_F(WebAppTest, PageAndLimitsNeedNoKeyButTheApiDoes) {
   EXPECT_EQ(limits["upload"]["max_bytes"], 1 << 20);
   EXPECT_EQ(limits["upload"]["min_side"], 40);
   EXPECT_EQ(limits["params"]["geometry_scale"]["maximum"], 2.0);
+  EXPECT_EQ(limits["params"]["likeness_floor"]["default"], 0.9);
   EXPECT_EQ(limits["params"]["style_weight"]["default"], 1.0);
   EXPECT_EQ(limits["params"]["preset"]["default"], "default");
   EXPECT_EQ(limits["params"]["preset"]["choices"], json({"fast", "default", "high"}));
