@@ -6,7 +6,6 @@
 
 #include <gtest/gtest.h>
 
-#include <cstdlib>
 #include <filesystem>
 
 #include <opencv2/imgproc.hpp>
@@ -18,19 +17,14 @@
 #include "pipeline/result_views.h"
 #include "pipeline/scoring/descriptors.h"
 #include "proto/error.h"
+#include "tests/support/test_assets.h"
 
 namespace p3d::pipeline {
 namespace {
 
 namespace fs = std::filesystem;
 
-const bool kEnvironment = [] {
-  setenv("PORTRAIT3D_ASSETS_DIR", P3D_SOURCE_DIR "/assets", 0);
-  setenv("PORTRAIT3D_MODELS_DIR", P3D_SOURCE_DIR "/models", 0);
-  return true;
-}();
-
-const fs::path kPhotos = P3D_SOURCE_DIR "/.deps/test-photos";
+const fs::path& kPhotos = test::kTestPhotos;
 
 struct Inputs {
   geometry::GeometryResult geo;

@@ -9,14 +9,10 @@
 #include "pipeline/core/image_io.h"
 #include "pipeline/render/camera.h"
 #include "proto/error.h"
+#include "tests/support/test_assets.h"
 
 namespace p3d::face {
 namespace {
-
-const bool kEnvironment = [] {
-  setenv("PORTRAIT3D_ASSETS_DIR", P3D_SOURCE_DIR "/assets", 0);
-  return true;
-}();
 
 // The canonical head scaled to pixels, turned by `rotation` and moved into an image.
 Mesh468 posed_head(const Eigen::Matrix3d& rotation, double scale, const Eigen::Vector3d& at) {

@@ -1,4 +1,3 @@
-#include <cstdlib>
 #include <filesystem>
 
 #include <gtest/gtest.h>
@@ -11,15 +10,10 @@
 #include "pipeline/render/camera.h"
 #include "pipeline/render/rasterizer.h"
 #include "proto/error.h"
+#include "tests/support/test_assets.h"
 
 namespace p3d::geometry {
 namespace {
-
-const bool kEnvironment = [] {
-  setenv("PORTRAIT3D_ASSETS_DIR", P3D_SOURCE_DIR "/assets", 0);
-  setenv("PORTRAIT3D_MODELS_DIR", P3D_SOURCE_DIR "/models", 0);
-  return true;
-}();
 
 TEST(GeometryStageTest, PhotoAndArtworkGiveADeformedTexturedMesh) {
   const std::filesystem::path photos = P3D_SOURCE_DIR "/.deps/test-photos";

@@ -1,18 +1,13 @@
 #include "pipeline/geometry/head_frame.h"
+#include "tests/support/test_assets.h"
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 
 #include <gtest/gtest.h>
 
 namespace p3d::geometry {
 namespace {
-
-const bool kEnvironment = [] {
-  setenv("PORTRAIT3D_ASSETS_DIR", P3D_SOURCE_DIR "/assets", 0);
-  return true;
-}();
 
 // The canonical head (left-right symmetric) in pixels, turned by the given angles.
 face::Mesh468 posed_head(double yaw, double pitch = 0, double roll = 0) {

@@ -9,7 +9,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <vector>
 
@@ -20,19 +19,14 @@
 #include "pipeline/render/mesh.h"
 #include "pipeline/texture/texture_stage.h"
 #include "proto/error.h"
+#include "tests/support/test_assets.h"
 
 namespace p3d::portrait {
 namespace {
 
 namespace fs = std::filesystem;
 
-const bool kEnvironment = [] {
-  setenv("PORTRAIT3D_ASSETS_DIR", P3D_SOURCE_DIR "/assets", 0);
-  setenv("PORTRAIT3D_MODELS_DIR", P3D_SOURCE_DIR "/models", 0);
-  return true;
-}();
-
-const fs::path kPhotos = P3D_SOURCE_DIR "/.deps/test-photos";
+const fs::path& kPhotos = test::kTestPhotos;
 
 PortraitOptions tiny_options() {
   PortraitOptions o;
