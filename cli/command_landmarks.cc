@@ -3,6 +3,7 @@
 #include <chrono>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include <spdlog/spdlog.h>
@@ -15,6 +16,8 @@
 #include "pipeline/core/image_io.h"
 #include "pipeline/face/face_detector.h"
 #include "pipeline/face/head_pose.h"
+#include "pipeline/face/mirror.h"
+#include "pipeline/geometry/pose_refinement.h"
 #include "proto/error.h"
 
 namespace p3d::cli {
@@ -80,7 +83,15 @@ void draw_overlay(const cv::Mat& bgr, const face::Face& face, const face::Canoni
   }
 }
 
-nlohmann::json face_json(const face::Face& face) {
+// The head pose as a job finds it (geometry::refine_head_pose on the mirror-averaged analysis),
+// so that it is the pose `result.json` reports for the same image; `mesh_pose` is this
+// analysis' face mesh's own estimate.
+struct RefinedPose {
+  face::HeadPose pose;
+  int rounds = 0;
+};
+
+nlohmann::json face_json(const face::Face& face, const std::optional<RefinedPose>& refined) {
   nlohmann::json mesh = nlohmann::json::array();
   for (const auto& p : face.mesh468) mesh.push_back({p[0], p[1], p[2]});
   nlohmann::json json = {{"box", {face.box.x, face.box.y, face.box.width, face.box.height}},
@@ -90,7 +101,11 @@ nlohmann::json face_json(const face::Face& face) {
                          {"score", face.score}};
   // The head pose needs the mesh (--no-mesh on the dlib path has none).
   if (!face.mesh468.empty())
-    json["pose"] = face::head_pose_json(face::estimate_head_pose(face.mesh468));
+    json["mesh_pose"] = face::head_pose_json(face::estimate_head_pose(face.mesh468));
+  if (refined) {
+    json["pose"] = face::head_pose_json(refined->pose);
+    json["pose_rounds"] = refined->rounds;
+  }
   return json;
 }
 
@@ -102,7 +117,9 @@ int run_landmarks(Args& args) {
                  "  --landmarks FILE   use these 68 points (lines \"x y\" or JSON)\n"
                  "  --box X,Y,W,H      face box hint instead of detection\n"
                  "  --method M         auto (default), dlib or blazeface\n"
-                 "  --no-mesh          skip the face mesh when dlib gives the 68 points\n";
+                 "  --no-mesh          skip the face mesh when dlib gives the 68 points\n"
+                 "  pose: the head pose as a job refines it (result.json's); mesh_pose: the face "
+                 "mesh's own estimate\n";
     return 0;
   }
   args.expect_positionals(1, 1, "one IMAGE");
@@ -130,8 +147,19 @@ int run_landmarks(Args& args) {
     spdlog::info("landmarks: {} faces found, using the largest", result.faces_found);
   }
 
+  // The refinement needs a face mesh (--no-mesh on the dlib path has none).
+  std::optional<RefinedPose> refined;
+  const auto pose_start = std::chrono::steady_clock::now();
+  if (!result.face.mesh468.empty()) {
+    const face::FaceResult mirrored = face::analyze_with_mirror(*analyzer, image, options);
+    const geometry::PoseRefinement r =
+        geometry::refine_head_pose(*analyzer, image, mirrored.face.mesh468);
+    refined = RefinedPose{r.pose, r.rounds};
+  }
+  const double pose_ms = ms(pose_start);
+
   nlohmann::json json = {{"image", {{"width", image.cols}, {"height", image.rows}}},
-                         {"faces", {face_json(result.face)}},
+                         {"faces", {face_json(result.face, refined)}},
                          {"faces_found", result.faces_found},
                          {"timings_ms",
                           {{"read", read_ms},
@@ -139,6 +167,7 @@ int run_landmarks(Args& args) {
                            {"detection", result.timings.detection_ms},
                            {"landmarks", result.timings.landmarks_ms},
                            {"mesh", result.timings.mesh_ms},
+                           {"pose", pose_ms},
                            {"total", ms(start)}}}};
   if (auto overlay = args.value("overlay"))
     draw_overlay(image, result.face, analyzer->canonical(), *overlay);

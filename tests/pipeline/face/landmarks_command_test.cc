@@ -59,6 +59,27 @@ TEST(LandmarksCommand, WritesJsonAndOverlayForAPhoto) {
   fs::remove(overlay);
 }
 
+TEST(LandmarksCommand, ReportsTheHeadPoseAJobFinds) {
+  ASSERT_TRUE(fs::exists(kPhoto)) << "run deploy/install_test_data.sh";
+  const fs::path style = kPhoto.parent_path() / "messi5.jpg";
+  const fs::path dir = temp_path("geometry");
+  fs::remove_all(dir);
+  auto r = run_portrait3d("--log-level off landmarks " + kPhoto.string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json face = nlohmann::json::parse(r.output)["faces"][0];
+  r = run_portrait3d("--log-level off geometry --content " + kPhoto.string() + " --style " +
+                     style.string() + " --out " + dir.string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json job =
+      nlohmann::json::parse(std::ifstream(dir / "landmarks.json"))["content"];
+  for (const char* angle : {"yaw_deg", "pitch_deg", "roll_deg"}) {
+    EXPECT_DOUBLE_EQ(face["pose"][angle].get<double>(), job["pose"][angle].get<double>()) << angle;
+    EXPECT_TRUE(face["mesh_pose"][angle].is_number()) << angle;
+  }
+  EXPECT_EQ(face["pose_rounds"], job["pose_rounds"]);
+  fs::remove_all(dir);
+}
+
 TEST(LandmarksCommand, StdoutIsJsonWhenNoOutFile) {
   ASSERT_TRUE(fs::exists(kPhoto));
   // --no-mesh skips the mesh where dlib alone gives the points (the default path needs it).
@@ -68,6 +89,7 @@ TEST(LandmarksCommand, StdoutIsJsonWhenNoOutFile) {
   const nlohmann::json json = nlohmann::json::parse(r.output);
   EXPECT_EQ(json["faces"][0]["landmarks68"].size(), 68u);
   EXPECT_TRUE(json["faces"][0]["mesh468"].empty());
+  EXPECT_FALSE(json["faces"][0].contains("pose"));  // refining the pose needs the mesh
 }
 
 TEST(LandmarksCommand, RefusesNonImagesAndFacelessImagesInOneLine) {
