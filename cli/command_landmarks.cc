@@ -83,15 +83,11 @@ void draw_overlay(const cv::Mat& bgr, const face::Face& face, const face::Canoni
   }
 }
 
-// The head pose as a job finds it (geometry::refine_head_pose on the mirror-averaged analysis),
-// so that it is the pose `result.json` reports for the same image; `mesh_pose` is this
-// analysis' face mesh's own estimate.
-struct RefinedPose {
-  face::HeadPose pose;
-  int rounds = 0;
-};
-
-nlohmann::json face_json(const face::Face& face, const std::optional<RefinedPose>& refined) {
+// `refined`: the head pose as a job finds it (geometry::refine_head_pose on the mirror-averaged
+// analysis), so that `pose` is the one `result.json` reports for the same image; `mesh_pose` is
+// this analysis' face mesh's own estimate.
+nlohmann::json face_json(const face::Face& face,
+                         const std::optional<geometry::PoseRefinement>& refined) {
   nlohmann::json mesh = nlohmann::json::array();
   for (const auto& p : face.mesh468) mesh.push_back({p[0], p[1], p[2]});
   nlohmann::json json = {{"box", {face.box.x, face.box.y, face.box.width, face.box.height}},
@@ -148,13 +144,11 @@ int run_landmarks(Args& args) {
   }
 
   // The refinement needs a face mesh (--no-mesh on the dlib path has none).
-  std::optional<RefinedPose> refined;
+  std::optional<geometry::PoseRefinement> refined;
   const auto pose_start = std::chrono::steady_clock::now();
   if (!result.face.mesh468.empty()) {
-    const face::FaceResult mirrored = face::analyze_with_mirror(*analyzer, image, options);
-    const geometry::PoseRefinement r =
-        geometry::refine_head_pose(*analyzer, image, mirrored.face.mesh468);
-    refined = RefinedPose{r.pose, r.rounds};
+    const face::FaceResult mirrored = face::analyze_with_mirror(*analyzer, image, options, result);
+    refined = geometry::refine_head_pose(*analyzer, image, mirrored.face.mesh468);
   }
   const double pose_ms = ms(pose_start);
 

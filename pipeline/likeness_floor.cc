@@ -55,59 +55,57 @@ KeptLikeness keep_likeness(const render::Mesh& mesh, const cv::Mat& stylized,
         render_result_view(mesh, texture, "frontal", 0, 0, scoring::kScoreSize);
     return scoring::cosine_similarity(scoring::render_identity(frontal.image), content_identity);
   };
-  if (floor > 0) {
-    report.photo_cosine = cosine(photo_texture);
-    report.cosine_before = report.cosine_after = cosine(stylized);
-  }
+  const auto done = [&] {
+    report.seconds = core::seconds_since(start);
+    return kept;
+  };
+  if (floor == 0) return done();
+  report.photo_cosine = cosine(photo_texture);
+  report.cosine_before = report.cosine_after = cosine(stylized);
   const double target = floor * report.photo_cosine;
-  if (floor > 0 && report.photo_cosine > 0 && report.cosine_before < target) {
-    const int size = stylized.rows;
-    cv::Mat features;
-    geometry::feature_mask(mesh.uv.topRows(geometry::kFaceMeshPoints), size)
-        .convertTo(features, CV_32F, 1.0 / 255);
-    cv::GaussianBlur(features, features, cv::Size(), kFeather * size);
-    cv::Mat from, to;
-    stylized.convertTo(from, CV_32FC3);
-    photo_texture.convertTo(to, CV_32FC3);
-    const cv::Mat difference = to - from;
-    // blend b: the features take min(b, 1) of the photo, the rest max(b - 1, 0); at b = 2 the
-    // texture is the photo texture, whose cosine meets any floor up to 1.
-    const auto blended = [&](double b) {
-      const cv::Mat share = std::min(b, 1.0) * features + std::max(b - 1.0, 0.0) * (1 - features);
-      cv::Mat share3, out;
-      cv::merge(std::vector<cv::Mat>(3, share), share3);
-      cv::Mat(from + difference.mul(share3)).convertTo(out, CV_8UC3);
-      return out;
-    };
-    // The cosine does not grow monotonically with the blend (a little of the photo can meet
-    // the floor where all of its features do not), so the blend is scanned upwards from 0 and
-    // the first step that meets the floor is refined by bisection: the least blend found.
-    double fails = 0, meets = 2;
-    cv::Mat best = photo_texture;
-    double best_cosine = report.photo_cosine;
-    const auto attempt = [&](double b) {
-      cv::Mat texture = blended(b);
-      const double c = cosine(texture);
-      if (c < target) return false;
-      meets = b;
-      best = texture;
-      best_cosine = c;
-      return true;
-    };
-    for (double b = kScanStep; b < 2; b += kScanStep) {
-      if (attempt(b)) break;
-      fails = b;
-    }
-    for (int step = 0; step < kRefineSteps; ++step) {
-      const double b = 0.5 * (fails + meets);
-      if (!attempt(b)) fails = b;
-    }
-    kept.texture = best;
-    report.blend = meets;
-    report.cosine_after = best_cosine;
+  if (report.photo_cosine <= 0 || report.cosine_before >= target) return done();
+
+  const int size = stylized.rows;
+  cv::Mat features;
+  geometry::feature_mask(mesh.uv.topRows(geometry::kFaceMeshPoints), size)
+      .convertTo(features, CV_32F, 1.0 / 255);
+  cv::GaussianBlur(features, features, cv::Size(), kFeather * size);
+  cv::Mat from, to;
+  stylized.convertTo(from, CV_32FC3);
+  photo_texture.convertTo(to, CV_32FC3);
+  const cv::Mat difference = to - from;
+  // blend b: the features take min(b, 1) of the photo, the rest max(b - 1, 0); at b = 2 the
+  // texture is the photo texture, whose cosine meets any floor up to 1.
+  const auto blended = [&](double b) {
+    const cv::Mat share = std::min(b, 1.0) * features + std::max(b - 1.0, 0.0) * (1 - features);
+    cv::Mat share3, out;
+    cv::merge(std::vector<cv::Mat>(3, share), share3);
+    cv::Mat(from + difference.mul(share3)).convertTo(out, CV_8UC3);
+    return out;
+  };
+  // The cosine does not grow monotonically with the blend (a little of the photo can meet
+  // the floor where all of its features do not), so the blend is scanned upwards from 0 and
+  // the first step that meets the floor is refined by bisection: the least blend found.
+  // Until a blend meets it: b = 2, the photo texture.
+  kept.texture = photo_texture;
+  report.blend = 2;
+  report.cosine_after = report.photo_cosine;
+  const auto meets = [&](double b) {
+    cv::Mat texture = blended(b);
+    const double c = cosine(texture);
+    if (c < target) return false;
+    kept.texture = texture;
+    report.blend = b;
+    report.cosine_after = c;
+    return true;
+  };
+  double fails = 0;
+  for (double b = kScanStep; b < 2 && !meets(b); b += kScanStep) fails = b;
+  for (int step = 0; step < kRefineSteps; ++step) {
+    const double b = 0.5 * (fails + report.blend);
+    if (!meets(b)) fails = b;
   }
-  report.seconds = core::seconds_since(start);
-  return kept;
+  return done();
 }
 
 }  // namespace p3d::pipeline

@@ -82,7 +82,16 @@ FaceResult analyze_with_mirror(const FaceAnalyzer& analyzer, const cv::Mat& bgr,
                                const FaceOptions& options) {
   FaceOptions own = options;
   own.with_mesh = true;
-  FaceResult result = analyzer.analyze(bgr, own);
+  return analyze_with_mirror(analyzer, bgr, own, analyzer.analyze(bgr, own));
+}
+
+FaceResult analyze_with_mirror(const FaceAnalyzer& analyzer, const cv::Mat& bgr,
+                               const FaceOptions& options, FaceResult result) {
+  if (result.face.mesh468.empty()) {
+    throw Error(ErrorCode::kInternal, "analyze_with_mirror: the analysis has no face mesh");
+  }
+  FaceOptions own = options;
+  own.with_mesh = true;
   const double axis = bgr.cols - 1.0;
   cv::Mat flipped;
   cv::flip(bgr, flipped, 1);

@@ -28,5 +28,9 @@ Mesh468 mirror_mesh(const Mesh468& mesh, double axis = 0);
 // the plain analysis is returned. Throws as FaceAnalyzer::analyze.
 FaceResult analyze_with_mirror(const FaceAnalyzer& analyzer, const cv::Mat& bgr,
                                const FaceOptions& options);
+// The same, from an analysis of `bgr` with `options` already made (with the mesh), so that it is
+// not made twice.
+FaceResult analyze_with_mirror(const FaceAnalyzer& analyzer, const cv::Mat& bgr,
+                               const FaceOptions& options, FaceResult plain);
 
 }  // namespace p3d::face

@@ -55,12 +55,15 @@ double scored_cosine(const cv::Mat& texture) {
   return scoring::cosine_similarity(scoring::render_identity(v.image), inputs().identity);
 }
 
-// The photo texture with brows, eyes, nose and mouth painted over in one flat colour.
+cv::Mat feature_region(int size) {
+  return geometry::feature_mask(inputs().geo.mesh.uv.topRows(geometry::kFaceMeshPoints), size);
+}
+
+// The photo texture a little warmer everywhere (so that no texel is the photo's), with brows,
+// eyes, nose and mouth painted over in one flat colour.
 cv::Mat featureless(const cv::Mat& texture) {
-  cv::Mat out = texture.clone();
-  const cv::Mat features =
-      geometry::feature_mask(inputs().geo.mesh.uv.topRows(geometry::kFaceMeshPoints), out.rows);
-  out.setTo(cv::Scalar(120, 140, 170), features);
+  cv::Mat out = texture + cv::Scalar(0, 6, 12);
+  out.setTo(cv::Scalar(120, 140, 170), feature_region(out.rows));
   return out;
 }
 
@@ -90,12 +93,14 @@ TEST(LikenessFloor, BringsThePhotosFeaturesBackUntilTheFloorIsMet) {
   // What it reports is what the result is scored by.
   EXPECT_NEAR(scored_cosine(kept.texture), r.cosine_after, 1e-9);
   EXPECT_NEAR(scored_cosine(stylized), r.cosine_before, 1e-9);
-  // The blend changes the features first: up to 1, the chart's corner (far from them, outside
-  // the face) keeps the stylized colour.
-  if (r.blend <= 1) {
-    EXPECT_EQ(kept.texture.at<cv::Vec3b>(0, 0), stylized.at<cv::Vec3b>(0, 0));
-  }
-  EXPECT_GT(cv::norm(kept.texture, stylized, cv::NORM_L1), 0);
+  // The features come back first. Painted-over features need no more than them (b <= 1), so
+  // far from them (the chart's corner, outside the face) the stylized colour stays, while the
+  // feature region moves to the photo's.
+  ASSERT_LE(r.blend, 1);
+  EXPECT_EQ(kept.texture.at<cv::Vec3b>(0, 0), stylized.at<cv::Vec3b>(0, 0));
+  const cv::Mat region = feature_region(stylized.rows);
+  EXPECT_LT(cv::norm(kept.texture, in.geo.texture, cv::NORM_L1, region),
+            0.8 * cv::norm(stylized, in.geo.texture, cv::NORM_L1, region));
 }
 
 TEST(LikenessFloor, OffMeansUntouchedAndBadInputIsRefused) {
